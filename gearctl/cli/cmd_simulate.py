@@ -126,7 +126,7 @@ def _run(args: argparse.Namespace) -> int:
     from gearctl.errors import DivergenceError
     from gearctl.sim.cases import scenario, simulate
 
-    pair = pair_from_args(args)
+    pair = pair_from_args(args, helical=True)  # --helix-angle: a HelicalPair (docs/symbolic.md)
     profile = None
     if args.profile is not None:
         from gearctl.sim.reference import AccelerationProfile

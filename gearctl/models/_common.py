@@ -136,3 +136,29 @@ def numeric_stiffness(system: Any) -> Callable[[np.ndarray, np.ndarray], np.ndar
         return np.array(fun.map(th.size)(th[None, :], pv), dtype=float).reshape(th.shape)
 
     return k
+
+
+def spur_section(pair: Any) -> Any:
+    """The spur pair a torsional model uses: a :class:`~gearctl.geometry.GearPair` as it is, the
+    transverse section (:attr:`HelicalPair.transverse <gearctl.geometry.HelicalPair.transverse>`)
+    of a helical pair.
+
+    The transverse section carries everything the torsional equations need: the transverse base
+    radii r_b1, r_b2 [m], the mesh period 2 pi / z1 [rad], and the masses and polar moments of
+    inertia, which equal the helical gears' (a helical gear is the transverse section swept along
+    the face width with a twist, so its volume and its mass distribution about the axis are the
+    section's times b).
+    """
+    from gearctl.geometry import HelicalPair
+
+    return pair.transverse if isinstance(pair, HelicalPair) else pair
+
+
+def helix(pair: Any) -> tuple[bool, float, float]:
+    """``(helical, beta_b, hand)`` of a pair: whether it is a HelicalPair, its base helix angle
+    beta_b [rad] (0 for a spur pair) and the hand sign of the pinion (+1 right or spur, -1 left)."""
+    from gearctl.geometry import HelicalPair
+
+    if not isinstance(pair, HelicalPair):
+        return False, 0.0, 1.0
+    return True, float(pair.base_helix_angle), (-1.0 if pair.pinion.helix_angle < 0 else 1.0)

@@ -18,6 +18,17 @@ Parameters p (``system.param_names``):
 
 The mesh damping c_m is a number (not a parameter), so that a zero damping is structurally
 zero and the gear output's relative degree becomes 4 exactly.
+
+Helical pairs (:class:`~gearctl.geometry.HelicalPair`): the equations are the same in the
+transverse section -- r1, r2 are the *transverse* base radii, delta the deflection along the
+transverse line of action and k_m the stiffness along it, which is what the slicing model
+(:mod:`gearctl.stiffness.helical`) returns (each slice is a transverse spur section, so no
+projection is applied; a stiffness k_n normal to the flank would enter as k_n cos^2(beta_b)).
+The mesh force along the transverse line of action F_t = k_m delta + c_m delta' has an axial
+component F_a = F_t tan(beta_b) (transverse base helix angle beta_b) that loads the bearings; the
+bearings of this model are rigid, so F_a does no work and does not enter the torsional equations.
+It is reported as ``metadata["axial_force"]`` (casadi Function (x, p) -> F_a [N]); the 6-DOF model
+(:func:`~gearctl.models.pair6dof`) gives the shafts axial freedom.
 """
 
 from __future__ import annotations
@@ -35,8 +46,10 @@ from gearctl.models._common import (
     PairConstants,
     check_load,
     check_output,
+    helix,
     load_default,
     mesh_damping,
+    spur_section,
     stiffness_expression,
 )
 from gearctl.symbolic.underactuated import UnderactuatedSystem
@@ -47,13 +60,15 @@ PAIR2DOF_PARAMS = ("T2", "s", "phi1")
 
 
 def _pair_numbers(pair: Any) -> tuple[float, float, float, float, float]:
+    pair = spur_section(pair)
     try:
         r1, r2 = float(pair.pinion.base_radius), float(pair.gear.base_radius)
         J1 = float(pair.pinion.polar_moment_of_inertia)
         J2 = float(pair.gear.polar_moment_of_inertia)
         period = float(pair.mesh_period)
     except AttributeError:
-        raise InputError(f"'pair' must be a gearctl.geometry.GearPair (got {type(pair).__name__})") from None
+        raise InputError(f"'pair' must be a gearctl.geometry.GearPair or HelicalPair (got "
+                         f"{type(pair).__name__})") from None
     return r1, r2, J1, J2, period
 
 
@@ -73,8 +88,9 @@ def pair2dof(
 
     Parameters
     ----------
-    pair : GearPair
-        Geometry: base radii r1, r2 [m], polar moments J1, J2 [kg*m^2], mesh period [rad].
+    pair : GearPair or HelicalPair
+        Geometry: base radii r1, r2 [m], polar moments J1, J2 [kg*m^2], mesh period [rad] (of the
+        transverse section for a helical pair; see the module docstring).
     stiffness : MeshStiffness, FourierSeries, float or callable
         Mesh stiffness along the line of action [N/m]: a ``MeshStiffness`` (its Fourier series
         with ``n_harmonics`` harmonics), a ``FourierSeries``, a constant, or a callable mapping an
@@ -121,7 +137,9 @@ def pair2dof(
     consts0 = PairConstants(r1, r2, J1, J2, k_mean, 0.0, period)
     c_m = mesh_damping(damping, damping_ratio, k_mean, consts0.equivalent_mass)
     consts = PairConstants(r1, r2, J1, J2, k_mean, c_m, period)
-    T2_default = check_load("load", T2_default, r2, k_mean, float(pair.pinion.module))
+    module = float(spur_section(pair).pinion.module)
+    T2_default = check_load("load", T2_default, r2, k_mean, module)
+    helical, beta_b, _ = helix(pair)
 
     names = list(PAIR2DOF_PARAMS)
     values = [T2_default, 1.0, phase]
@@ -155,10 +173,13 @@ def pair2dof(
         name=f"pair2dof[{output}]",
         metadata={"model": "2dof", "output": output, "constants": consts, "r1": r1, "r2": r2,
                   "J1": J1, "J2": J2, "c_m": c_m, "k_mean": k_mean, "period": period,
-                  "module": float(pair.pinion.module),
+                  "module": module,
                   "stiffness": k_desc, "stiffness_function": stiff_fun,
                   "mesh_force": ca.Function("mesh_force", [ca.vertcat(q, dq), p], [mesh_force],
-                                            ["x", "p"], ["F"])},
+                                            ["x", "p"], ["F"]),
+                  "helical": helical, "base_helix_angle": beta_b,
+                  "axial_force": ca.Function("axial_force", [ca.vertcat(q, dq), p],
+                                             [math.tan(beta_b) * mesh_force], ["x", "p"], ["F_a"])},
     )
     return system
 

@@ -33,6 +33,29 @@ Choices where the thesis is silent or inconsistent (see docs/symbolic.md):
 
 Parameters p (``system.param_names``): [T2 (N*m, resisting load), s (stiffness scale),
 phi1 (rad), e_a (m), mu (-)].
+
+Helical pairs (:class:`~gearctl.geometry.HelicalPair`): 8 degrees of freedom,
+q = [theta1, theta2, y1, y2, x1, x2, z1, z2] with the axial translations z1, z2 [m] of both gears
+on axial bearings (k_bz1, k_bz2, c_bz1, c_bz2). r1, r2 are the transverse base radii, k_m the
+stiffness along the transverse line of action (the slicing model's result; a flank-normal
+stiffness k_n would enter as k_n cos^2(beta_b)), and the contact displacement along that line
+gains the axial term of the inclined contact lines::
+
+    delta = r1 theta1 - r2 theta2 + y1 - y2 + h tan(beta_b) (z1 - z2) - e(theta1)
+
+    m1 z1'' + c_bz1 z1' + k_bz1 z1 + h tan(beta_b) F = 0
+    m2 z2'' + c_bz2 z2' + k_bz2 z2 - h tan(beta_b) F = 0
+
+beta_b the transverse base helix angle, h = +1 for a right-hand pinion and -1 for a left-hand
+one (z counted positive along the common axis direction in which the right-hand pinion's flank
+normal has its axial component); F is the mesh force along the transverse line of action, so
+the axial mesh force is F_a = F tan(beta_b) on each gear, opposite on the two, carried by the
+axial bearings: at static equilibrium |k_bz1 z1| = |k_bz2 z2| = T2 tan(beta_b) / r2. The force
+field is the gradient of (1/2) k_m delta^2, so the undamped model conserves energy. Assumed,
+not modelled: no tilting (the moment r F_a of the axial force about an axis across the shaft is
+taken by the bearings without rotation), no axial coupling of friction, and the slicing
+model's own assumptions (:mod:`gearctl.stiffness.helical`). With beta = 0 the z equations
+decouple and the other twelve states are the spur model's exactly.
 """
 
 from __future__ import annotations
@@ -50,8 +73,10 @@ from gearctl.models._common import (
     PairConstants,
     check_load,
     check_output,
+    helix,
     load_default,
     mesh_damping,
+    spur_section,
     stiffness_expression,
 )
 from gearctl.models.pair2dof import _pair_numbers
@@ -65,6 +90,10 @@ PAIR6DOF_PARAMS = ("T2", "s", "phi1", "e_a", "mu")
 DEFAULT_BEARING_STIFFNESS = 5e8
 #: Default bearing damping ratio [-] of each mass on its bearing.
 DEFAULT_BEARING_DAMPING_RATIO = 0.05
+#: Default axial bearing stiffness of a helical pair's gears [N/m]: rolling bearings are
+#: axially softer than radially (deep-groove and angular-contact bearings of this size:
+#: 1e8-5e8 N/m); an assumption, as is the radial value.
+DEFAULT_AXIAL_BEARING_STIFFNESS = 2e8
 
 
 def _four(name: str, value: Any, unit: str, allow_zero: bool) -> list[float]:
@@ -72,6 +101,13 @@ def _four(name: str, value: Any, unit: str, allow_zero: bool) -> list[float]:
     if len(vals) != 4:
         raise InputError(f"'{name}' must be a number or 4 numbers (y1, y2, x1, x2) [{unit}] "
                          f"(got {len(vals)})")
+    return [check_positive(name, v, unit, allow_zero=allow_zero) for v in vals]
+
+
+def _pair_of(name: str, value: Any, unit: str, allow_zero: bool) -> list[float]:
+    vals = [value] * 2 if np.ndim(value) == 0 else list(value)
+    if len(vals) != 2:
+        raise InputError(f"'{name}' must be a number or 2 numbers (z1, z2) [{unit}] (got {len(vals)})")
     return [check_positive(name, v, unit, allow_zero=allow_zero) for v in vals]
 
 
@@ -98,6 +134,8 @@ def pair6dof(
     friction_velocity: float = 0.01,
     te_amplitude: float = 0.0,
     te_harmonic: int = 1,
+    axial_bearing_stiffness: float | Sequence[float] = DEFAULT_AXIAL_BEARING_STIFFNESS,
+    axial_bearing_damping: float | Sequence[float] | None = None,
 ) -> UnderactuatedSystem:
     """Build the 6-DOF pair (thesis Eqs. 5.49-5.54) as an UnderactuatedSystem.
 
@@ -123,14 +161,23 @@ def pair6dof(
         Default transmission-error amplitude e_a [m] (p[3], default 0).
     te_harmonic : int
         Harmonic h of the mesh frequency of e(theta1).
+    axial_bearing_stiffness : float or 2 floats
+        k_bz1, k_bz2 [N/m] of a helical pair's axial bearings (default 2e8); ignored for a spur
+        pair.
+    axial_bearing_damping : float or 2 floats, optional
+        c_bz1, c_bz2 [N*s/m]; default 2 zeta_b sqrt(k_bz m_i) with ``bearing_damping_ratio``.
 
     Returns
     -------
     UnderactuatedSystem
-        State x = [q; dq] (12), input u = [T1] [N*m], p = [T2, s, phi1, e_a, mu].
+        State x = [q; dq] (12; 16 for a helical pair, with z1, z2), input u = [T1] [N*m],
+        p = [T2, s, phi1, e_a, mu]. ``metadata["axial_force"]`` is F_a = F tan(beta_b) [N]
+        (0 for a spur pair), ``metadata["helical"]`` says which.
     """
     output = check_output(output)
     r1, r2, J1, J2, period = _pair_numbers(pair)
+    helical, beta_b, hand = helix(pair)
+    pair = spur_section(pair)  # transverse section of a helical pair (beta_b kept above)
     m1, m2 = float(pair.pinion.mass), float(pair.gear.mass)
     phase = check_finite("phase", phase, "rad")
     T2_default = load_default(load)
@@ -146,12 +193,17 @@ def pair6dof(
     vf = check_positive("friction_velocity", friction_velocity, "m/s")
     ea0 = check_finite("te_amplitude", te_amplitude, "m")
     h = check_int("te_harmonic", te_harmonic, minimum=1)
+    kz = _pair_of("axial_bearing_stiffness", axial_bearing_stiffness, "N/m", allow_zero=False)
+    cz = ([2 * zb * math.sqrt(k * m) for k, m in zip(kz, (m1, m2))] if axial_bearing_damping is None
+          else _pair_of("axial_bearing_damping", axial_bearing_damping, "N*s/m", allow_zero=True))
 
-    names = ["theta1", "theta2", "y1", "y2", "x1", "x2"]
+    names = ["theta1", "theta2", "y1", "y2", "x1", "x2"] + (["z1", "z2"] if helical else [])
+    nq = len(names)
     q = ca.vertcat(*[ca.SX.sym(n) for n in names])
     dq = ca.vertcat(*[ca.SX.sym("d" + n) for n in names])
     th1, th2, y1, y2, x1, x2 = (q[i] for i in range(6))
     w1, w2, vy1, vy2, vx1, vx2 = (dq[i] for i in range(6))
+    tb = hand * math.tan(beta_b)  # h tan(beta_b): axial lever of the inclined contact lines
     T2, s, phi1, e_a, mu = (ca.SX.sym(n) for n in PAIR6DOF_PARAMS)
     p = ca.vertcat(T2, s, phi1, e_a, mu)
 
@@ -167,6 +219,9 @@ def pair6dof(
     de = e_a * ca.cos(arg) * (h * 2.0 * math.pi / period) * w1
     delta = r1 * th1 - r2 * th2 + y1 - y2 - e
     ddelta = r1 * w1 - r2 * w2 + vy1 - vy2 - de
+    if helical:
+        delta = delta + tb * (q[6] - q[7])
+        ddelta = ddelta + tb * (dq[6] - dq[7])
     if b > 0:
         g_d = eps * (_softplus((delta - b) / eps) - _softplus((-delta - b) / eps))
         # g'(delta) = sigmoid((delta - b)/eps) + sigmoid((-delta - b)/eps): 1 in contact, 0 in the gap
@@ -193,7 +248,12 @@ def pair6dof(
         cb[3] * vx2 + kb[3] * x2 + Ff,
     )
     g = ca.vertcat(0, -T2, 0, 0, 0, 0)
-    B = ca.SX.zeros(6, 1)
+    if helical:
+        M = ca.diag(ca.vertcat(J1, J2, m1, m2, m1, m2, m1, m2))
+        kvec = ca.vertcat(kvec, tb * F + cz[0] * dq[6] + kz[0] * q[6],
+                          -tb * F + cz[1] * dq[7] + kz[1] * q[7])
+        g = ca.vertcat(g, 0, 0)
+    B = ca.SX.zeros(nq, 1)
     B[0] = 1.0
     y = {"pinion": th1, "gear": th2, "mesh-deflection": delta}[output]
 
@@ -209,17 +269,21 @@ def pair6dof(
         force = pv[0] / r2
         out[2], out[3] = -force / kb[0], force / kb[1]
         out[4] = out[5] = 0.0
-        out[8:12] = 0.0
+        out[nq + 2:] = 0.0
+        axial = 0.0
+        if helical:  # the axial bearings carry F_a = F tan(beta_b)
+            out[6], out[7] = -tb * force / kz[0], tb * force / kz[1]
+            axial = tb * (out[6] - out[7])
         _, kv, ev = (float(v) for v in g_fun(out, pv))
         d = _dead_zone_inverse(force / kv, b, eps)
-        out[1] = (r1 * out[0] - d + out[2] - out[3] - ev) / r2
+        out[1] = (r1 * out[0] - d + out[2] - out[3] + axial - ev) / r2
         return out
 
     return UnderactuatedSystem(
         q, dq, M, kvec, g, B, y, p, [T2_default, 1.0, phase, ea0, mu0],
         param_names=list(PAIR6DOF_PARAMS),
         aliases=[(km, ("k_m", r"k_m\left(\theta_1 + \phi_1\right)"))],
-        sample_scale=[1.0, 1.0, 1e-5, 1e-5, 1e-5, 1e-5, 400.0, 400.0 * r1 / r2, 1e-2, 1e-2, 1e-2, 1e-2],
+        sample_scale=([1.0, 1.0] + [1e-5] * (nq - 2) + [400.0, 400.0 * r1 / r2] + [1e-2] * (nq - 2)),
         name=f"pair6dof[{output}]",
         metadata={"model": "6dof", "output": output, "constants": consts, "r1": r1, "r2": r2,
                   "J1": J1, "J2": J2, "m1": m1, "m2": m2, "c_m": c_m, "k_mean": k_mean,
@@ -227,7 +291,12 @@ def pair6dof(
                   "bearing_stiffness": kb, "bearing_damping": cb, "backlash": b,
                   "backlash_smoothing": eps, "friction_velocity": vf, "te_harmonic": h,
                   "static_state": static_state, "module": float(pair.pinion.module),
-                  "mesh_force": ca.Function("mesh_force", [x_sym, p], [F], ["x", "p"], ["F"])},
+                  "mesh_force": ca.Function("mesh_force", [x_sym, p], [F], ["x", "p"], ["F"]),
+                  "helical": helical, "base_helix_angle": beta_b,
+                  "axial_bearing_stiffness": kz if helical else [],
+                  "axial_bearing_damping": cz if helical else [],
+                  "axial_force": ca.Function("axial_force", [x_sym, p], [math.tan(beta_b) * F],
+                                             ["x", "p"], ["F_a"])},
     )
 
 

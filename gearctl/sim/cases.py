@@ -32,6 +32,7 @@ from gearctl import defaults
 from gearctl._io import atomic_write_text
 from gearctl._validate import check_in, check_int, check_positive, check_range
 from gearctl.errors import DivergenceError, InputError
+from gearctl.models._common import spur_section  # a helical pair's transverse section
 from gearctl.sim.closed_loop import LOAD_KNOWLEDGE, OUTPUT_NAMES, ClosedLoop, Plant, build_closed_loop
 from gearctl.sim.controllers import (
     CONTROLLERS,
@@ -338,7 +339,8 @@ def _plant_and_system(cfg: SimulationConfig) -> tuple[Plant, Any]:
            "damping_ratio": cfg.damping_ratio}
     breaks = tuple(getattr(look, "breaks", ()) or ()) if isinstance(look, PiecewiseStiffness) else ()
     plant = Plant(system.dynamics, np.asarray(system.param_values, dtype=float), load_index, index,
-                  mesh_force, cfg.pair, cfg.plant, key, breaks, float(getattr(look, "period", 0.0)))
+                  mesh_force, spur_section(cfg.pair), cfg.plant, key, breaks,
+                  float(getattr(look, "period", 0.0)))
     return plant, system
 
 
@@ -420,7 +422,7 @@ def static_gear_lag(curve: Any, pair: Any, load_torque: float, scale: float = 1.
     k = scale * np.asarray(curve.evaluate(theta), dtype=float)
     if not np.all(np.isfinite(k)) or np.any(k <= 0):
         raise InputError("the stiffness curve must be finite and > 0 N/m over its period")
-    return float(load_torque * np.mean(1.0 / k) / pair.gear.base_radius**2)
+    return float(load_torque * np.mean(1.0 / k) / spur_section(pair).gear.base_radius**2)
 
 
 # ------------------------------------------------------------------------------ running

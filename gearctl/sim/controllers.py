@@ -464,6 +464,9 @@ def baseline_controller(pair: Any, gains: tuple[float, float] = (4.0, 40.0)) -> 
     """Rigid-body PI speed servo (module docstring); law ``(x, yd, gains, p=[T2]) -> T1``."""
     import casadi as ca
 
+    from gearctl.models._common import spur_section
+
+    pair = spur_section(pair)  # a helical pair's transverse section (same inertias)
     J1 = pair.pinion.polar_moment_of_inertia
     J2 = pair.gear.polar_moment_of_inertia
     i = pair.gear_ratio
