@@ -78,14 +78,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_pair_arguments(p)
     p.add_argument("--design", dest="case", metavar="NAME", default=None,
                    help="built-in gear pair: " + ", ".join(case_names()))
-    p.add_argument("--controller", choices=LAWS.names(),
-                   default=defaults.CONTROLLER,
-                   help=f"control law (default {defaults.CONTROLLER}; baseline: closed loop only)")
+    p.add_argument("--controller", default=None, metavar="LAW|SHAFT",
+                   help=f"control law: {', '.join(LAWS.names())} (default {defaults.CONTROLLER}; "
+                   "baseline: closed loop only); with --train the shaft whose angle the exact "
+                   "linearising law controls: output-shaft (default), input-shaft or a body name")
     p.add_argument("--view", choices=("internal", "closed-loop"), default="internal",
                    help="the law's internal dynamics or the whole closed loop (default internal)")
-    p.add_argument("--speeds", default="300:420:121", metavar="LO:HI:N",
-                   help="pinion speeds, a value or LO:HI:N [bare number: rad/s] "
-                   "(default 300:420:121)")
+    p.add_argument("--speeds", default=None, metavar="LO:HI:N",
+                   help="pinion speeds (with --train: motor speeds), a value or LO:HI:N [bare "
+                   "number: rad/s] (default 300:420:121; with --train 400)")
+    p.add_argument("--train", metavar="FILE", default=None,
+                   help="a gear-train TOML file or shipped example (two_stage, three_stage): "
+                   "stability of the train's closed loop at constant motor speed (Floquet on the "
+                   "common mesh period, Lyapunov exponents along a trajectory; docs/stability.md)")
+    p.add_argument("--method", choices=("floquet", "lyapunov", "both"), default="both",
+                   help="with --train: exact Floquet on the common period of the meshes, the "
+                   "largest Lyapunov exponent (quasi-periodic view), or both (default; Floquet is "
+                   "skipped with a note when the common period is too long)")
+    p.add_argument("--pole", type=float, default=40.0,
+                   help="with --train: error dynamics (s + pole)^r of the law, > 0 [1/s] "
+                   "(default 40, as gearctl train simulate)")
+    p.add_argument("--horizon", type=int, default=200, metavar="N",
+                   help="with --train: Lyapunov averaging window in periods of the fastest mesh, "
+                   "in [2, 1000000] (default 200)")
     p.add_argument("--damping-ratio", default=str(defaults.DAMPING_RATIO), metavar="Z|LO:HI:N",
                    help=f"mesh damping ratio(s), each in (0, 1) [-] (default "
                    f"{defaults.DAMPING_RATIO:g})")
@@ -116,9 +131,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gearctl import defaults
+    from gearctl.registry import LAWS
     from gearctl.stability import stability_chart
 
-    speeds = parse_grid(args.speeds, "--speeds", "angular_speed", 0.0, None, " rad/s")
+    if args.train is not None:
+        return run_train(args)
+    if args.controller is None:
+        args.controller = defaults.CONTROLLER
+    if args.controller not in LAWS:
+        raise InputError(f"--controller must be one of {list(LAWS.names())} for a gear pair (got "
+                         f"{args.controller!r}; shaft names need --train FILE)")
+    speeds = parse_grid(args.speeds or "300:420:121", "--speeds", "angular_speed", 0.0, None,
+                        " rad/s")
     zetas = parse_grid(args.damping_ratio, "--damping-ratio", "dimensionless", 0.0, 1.0, "")
     scales = parse_grid(args.stiffness_scale, "--stiffness-scale", "dimensionless", 0.0, None, "")
     if args.plot is not None and args.plot.suffix.lower() not in (".png", ".svg"):
@@ -179,5 +203,78 @@ def run(args: argparse.Namespace) -> int:
                  f"{summary['speed_at_max_growth_rad_per_s']:.2f} rad/s")
     if args.plot is not None:
         lines.append(f"  chart written to {args.plot}")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
+#: Flags of the pair analysis that mean nothing for a train (refused with --train).
+_PAIR_ONLY = ("case", "module", "teeth", "mate_teeth", "face_width", "helix_angle",
+              "controller_model", "load", "kp", "ki", "plot")
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """``gearctl stability --train FILE``: Floquet / Lyapunov view of a train's closed loop."""
+    from gearctl.models.train_config import load_train
+    from gearctl.stability.train import train_floquet, train_loop, train_lyapunov
+
+    given = [f"--{k.replace('_', '-')}" for k in _PAIR_ONLY if getattr(args, k, None) not in (None, False)]
+    if given:
+        raise InputError(f"{', '.join(given)} apply to a gear pair, not to --train (with --train: "
+                         f"--controller, --speeds, --method, --pole, --horizon, --steps, --json)")
+    if args.steps is not None and not 8 <= args.steps <= 200_000:
+        raise InputError(f"--steps must be in [8, 200000] (got {args.steps})")
+    if not 2 <= args.horizon <= 1_000_000:
+        raise InputError(f"--horizon must be in [2, 1000000] mesh periods (got {args.horizon})")
+    train = load_train(args.train)
+    controlled = args.controller or "output-shaft"
+    speeds = parse_grid(args.speeds or "400", "--speeds", "angular_speed", 0.0, None, " rad/s")
+    rows = []
+    for w in speeds:
+        try:
+            loop = train_loop(train, controlled, float(w), pole=args.pole)
+        except InputError as exc:
+            raise InputError(str(exc).replace("'controlled'", "'--controller'")
+                             .replace("'pole'", "'--pole'")) from None
+        row: dict[str, Any] = {"motor_speed_rad_per_s": float(w), "controlled": loop.controlled,
+                               "relative_degree": loop.relative_degree,
+                               "error_pole_per_s": float(args.pole)}
+        if args.method in ("floquet", "both"):
+            try:
+                row["floquet"] = train_floquet(loop, steps_per_mesh=args.steps).summary()
+            except InputError as exc:
+                if args.method == "floquet":
+                    raise
+                row["floquet"] = {"skipped": str(exc)}
+        if args.method in ("lyapunov", "both"):
+            row["lyapunov"] = train_lyapunov(loop, horizon_mesh_periods=args.horizon,
+                                             steps_per_mesh=args.steps).summary()
+        rows.append(row)
+    summary = {"train": train.name, "controlled": controlled, "method": args.method,
+               "speeds": rows,
+               "assumes": "the exact linearising law of one shaft (gearctl train simulate's), model "
+                          "and load known exactly, constant motor speed and load, each mesh's "
+                          "Fourier stiffness"}
+    if args.json:
+        print_json(summary)
+        return 0
+    lines = [f"train {train.name!r}, law on {controlled}, error dynamics (s + {args.pole:g})^r "
+             f"(exact model and load; constant speed)"]
+    for row in rows:
+        head = f"  {row['motor_speed_rad_per_s']:g} rad/s (r = {row['relative_degree']}):"
+        fl, ly = row.get("floquet"), row.get("lyapunov")
+        if fl is not None and "skipped" in fl:
+            lines.append(f"{head} Floquet skipped: {fl['skipped']}")
+        elif fl is not None:
+            lines.append(f"{head} Floquet on {fl['common_period_s']:.4g} s "
+                         f"({', '.join(f'{k} {v}' for k, v in fl['mesh_periods'].items())} mesh "
+                         f"periods): max exponent {fl['max_exponent_per_s']:.5g} 1/s, internal "
+                         f"{fl['internal_floquet_exponents_per_s'][0]:.5g} 1/s -> "
+                         f"{'stable' if fl['stable'] else 'UNSTABLE'}")
+        if ly is not None:
+            lines.append(f"{head} Lyapunov over {ly['horizon_s']:.4g} s: max exponent "
+                         f"{ly['max_exponent_per_s']:.5g} 1/s, internal "
+                         f"{ly['internal_lyapunov_exponents_per_s'][0]:.5g} 1/s (second half "
+                         f"{ly['max_exponent_second_half_per_s']:.5g}) -> "
+                         f"{'stable' if ly['stable'] else 'UNSTABLE'}")
     sys.stdout.write("\n".join(lines) + "\n")
     return 0
