@@ -19,18 +19,24 @@ LOAD_CASES
 Where the choice lists still are literals in other modules (CLI flags, config schema), the
 contract test ``tests/test_registry.py`` checks that every list equals its registry, so a new
 entry cannot be forgotten in one of them.
+
+Layering: this module imports nothing of gearctl but :mod:`gearctl.errors` -- not even lazily;
+every factory is a ``"module:function"`` string resolved on first use -- so it sits in the base
+layer and every layer may read it (``gearctl.stiffness.MODELS`` and
+``gearctl.sim.controllers.CONTROLLERS`` are :meth:`Registry.live_names` views of it).
 """
 
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from gearctl.errors import InputError
 
-__all__ = ["LAWS", "LOAD_CASES", "PLANTS", "REGISTRIES", "STIFFNESS_MODELS", "Entry", "Registry"]
+__all__ = ["LAWS", "LOAD_CASES", "PLANTS", "REGISTRIES", "STIFFNESS_MODELS", "Entry", "Names",
+           "Registry"]
 
 
 @dataclass(frozen=True)
@@ -126,6 +132,17 @@ class Registry:
                  for e in self._entries.values()]
         return "\n".join(rows)
 
+    def live_names(self) -> Names:
+        """A read-only, always current sequence of the names (for module-level choice lists of
+        lower layers: an entry registered later is in it, unlike a tuple taken at import)."""
+        return Names(self)
+
+    def unregister(self, name: str) -> Entry:
+        """Remove the entry ``name`` and return it (for tests and plug-ins; InputError if absent)."""
+        entry = self.get(name)
+        del self._entries[entry.name]
+        return entry
+
     def __iter__(self) -> Iterator[Entry]:
         return iter(self._entries.values())
 
@@ -162,21 +179,21 @@ PLANTS.register("6dof", "gearctl.models.pair6dof:pair6dof",
 
 _CTRL = "gearctl.sim.closed_loop:Controller"
 LAWS = Registry("law")
-LAWS.register("baseline", "gearctl.registry:_make_law",
+LAWS.register("baseline", "gearctl.sim.controllers:registry_law",
               "PI speed loop on the pinion (the thesis' baseline)", _CTRL, kind="baseline")
-LAWS.register("pinion", "gearctl.registry:_make_law",
+LAWS.register("pinion", "gearctl.sim.controllers:registry_law",
               "input-output linearisation, collocated output theta1", _CTRL, kind="pinion")
-LAWS.register("gear", "gearctl.registry:_make_law",
+LAWS.register("gear", "gearctl.sim.controllers:registry_law",
               "input-output linearisation of the gear angle, with integral action", _CTRL,
               kind="gear")
 
 _LOAD = "gearctl.sim.loads:Load"
 LOAD_CASES = Registry("load case")
-LOAD_CASES.register("1", "gearctl.registry:_make_case", "constant 20 N*m (thesis case 1)",
+LOAD_CASES.register("1", "gearctl.sim.loads:registry_case", "constant 20 N*m (thesis case 1)",
                     _LOAD, case=1)
-LOAD_CASES.register("2", "gearctl.registry:_make_case",
+LOAD_CASES.register("2", "gearctl.sim.loads:registry_case",
                     "20 N*m + 1 N*m sine at 1 Hz (thesis case 2)", _LOAD, case=2)
-LOAD_CASES.register("3", "gearctl.registry:_make_case",
+LOAD_CASES.register("3", "gearctl.sim.loads:registry_case",
                     "random 19-21 N*m held 10 ms (thesis case 3)", _LOAD, case=3)
 
 #: Every registry by extension point.
@@ -184,16 +201,29 @@ REGISTRIES: dict[str, Registry] = {"stiffness": STIFFNESS_MODELS, "plant": PLANT
                                    "load_case": LOAD_CASES}
 
 
-def _make_law(pair: Any, stiffness: Any = None, *, kind: str, **kwargs: Any) -> Any:
-    from gearctl.sim.controllers import make_controller
 
-    return make_controller(kind, pair, stiffness, **kwargs)
+class Names(Sequence):
+    """Live view of a :class:`Registry`'s names: a sequence equal to ``registry.names()`` at
+    every moment (``in``, iteration, ``len``, indexing; compares equal to that tuple)."""
 
+    def __init__(self, registry: Registry):
+        self._registry = registry
 
-def _make_case(duration: float = 20.0, seed: int = 0, *, case: int) -> Any:
-    from gearctl._validate import check_int, check_positive
-    from gearctl.sim.loads import case_load
+    def __getitem__(self, index: Any) -> Any:
+        return self._registry.names()[index]
 
-    duration = check_positive("duration", duration, "s")
-    seed = check_int("seed", seed, minimum=0, maximum=2**32 - 1)
-    return case_load(case, duration=duration, seed=seed)
+    def __len__(self) -> int:
+        return len(self._registry)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._registry
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, (Sequence, Names)) and not isinstance(other, str):
+            return tuple(self) == tuple(other)
+        return NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return repr(self._registry.names())

@@ -2,7 +2,7 @@
 
 Layers, lowest first (a module may import its own layer and the layers below, never above)::
 
-    base (errors, units, _validate, _io, _progress, _cache, _pool, defaults)
+    base (errors, units, _validate, _io, _progress, _cache, _pool, defaults, registry)
     -> geometry (materials, geometry, outline, catalog)
     -> stiffness -> symbolic -> models
     -> design / sim / stability / drive / optimal
@@ -32,11 +32,15 @@ PACKAGE = ROOT / "gearctl"
 #: Layer of every top-level part of the package (rank: lower is more basic).
 LAYERS: dict[str, int] = {
     **dict.fromkeys(("errors", "units", "_validate", "_io", "_progress", "_cache", "_pool", "defaults"), 0),
+    # the registries import only gearctl.errors (their factories are "module:function" strings),
+    # so every layer may read them -- stiffness.MODELS and sim.controllers.CONTROLLERS are views
+    # of them (issue 14.1: one source per extension point); test_registry_is_a_base_module
+    "registry": 0,
     **dict.fromkeys(("materials", "geometry", "outline", "catalog", "data"), 1),
     "stiffness": 2,
     "symbolic": 3,
     "models": 4,
-    **dict.fromkeys(("design", "sim", "stability", "drive", "optimal", "registry"), 5),
+    **dict.fromkeys(("design", "sim", "stability", "drive", "optimal"), 5),
     "report": 6,
     **dict.fromkeys(("run", "pipeline", "sweep", "config", "examples"), 7),
     **dict.fromkeys(("cli", "__main__"), 8),
@@ -262,3 +266,10 @@ def test_exceptions_are_lazy_imports(pair):
     path = ROOT / (module.replace(".", "/") + ".py")
     hits = [i for i in _imports(path) if i[0] == target]
     assert hits and all(lazy for _, _, lazy, _ in hits)
+
+
+def test_registry_is_a_base_module():
+    """gearctl.registry imports nothing of gearctl but errors, not even lazily (what lets the base
+    layer hold it); a factory that needs the upper layers is a 'module:function' string."""
+    imports = {target for target, *_ in _imports(PACKAGE / "registry.py")}
+    assert imports <= {"gearctl.errors"}, sorted(imports)

@@ -2,9 +2,12 @@
 every element: each entry builds, validates its input, returns its documented type, and its name
 is offered by every CLI flag and config field that chooses one of its kind.
 
-The choice lists below are still literals in their owners' modules; this test is what keeps
-them equal to the registry (docs/developing.md lists them). A deliberate subset is listed with
-its reason in SUBSETS.
+The registry is the single source: ``gearctl.stiffness.MODELS`` and
+``gearctl.sim.controllers.CONTROLLERS`` are live views of it, the CLI and the config read it. The
+lists in MODULE_LISTS that are still literals in their owners' modules are kept equal to it by
+this test (docs/developing.md lists them). A deliberate subset is listed with its reason in
+SUBSETS. ``test_a_new_stiffness_model_needs_its_module_and_one_registration`` adds a throw-away
+model the way docs/developing.md says and checks where it shows up.
 """
 
 from __future__ import annotations
@@ -168,7 +171,7 @@ def test_known_subsets_are_subsets():
 
 def test_registry_api_errors_and_docs():
     reg = registry.Registry("widget")
-    reg.register("a", "gearctl.registry:_make_case", "the a", "gearctl.sim.loads:Load", case=1)
+    reg.register("a", "gearctl.sim.loads:registry_case", "the a", "gearctl.sim.loads:Load", case=1)
     with pytest.raises(InputError, match="already registered"):
         reg.register("a", "x:y", "again", "x:Y")
     with pytest.raises(InputError, match=r"unknown widget 'b'.*\['a'\]"):
@@ -179,3 +182,110 @@ def test_registry_api_errors_and_docs():
     assert reg.names() == ("a",) and "a" in reg and len(reg) == 1
     for r in registry.REGISTRIES.values():
         assert all(e.description for e in r)
+
+    assert reg.build("a", duration=1.0).nominal == pytest.approx(20.0)
+    view = reg.live_names()
+    reg.register("d", "gearctl.sim.loads:registry_case", "the d", "gearctl.sim.loads:Load", case=2)
+    assert view == ("a", "d") and "d" in view and len(view) == 2 and view[-1] == "d"
+    assert reg.unregister("d").name == "d" and view == ("a",)
+    with pytest.raises(InputError, match="unknown widget 'd'"):
+        reg.unregister("d")
+
+
+def test_lower_layer_lists_are_live_views_of_the_registry(pair):
+    """A law or stiffness model registered at run time is at once in the lists of the layers
+    below the CLI (they are views, not copies)."""
+    from gearctl.sim.controllers import CONTROLLERS
+    from gearctl.stiffness import MODELS, mesh_stiffness
+
+    registry.STIFFNESS_MODELS.register("test-const", "gearctl.stiffness.iso6336:iso_mesh_stiffness",
+                                       "test only", "gearctl.stiffness.result:MeshStiffness")
+    registry.LAWS.register("test-law", "gearctl.sim.controllers:registry_law", "test only",
+                           "gearctl.sim.closed_loop:Controller", kind="baseline")
+    try:
+        assert "test-const" in MODELS and MODELS[-1] == "test-const"
+        assert "test-law" in CONTROLLERS
+        k = mesh_stiffness(pair, "test-const")  # dispatched through its registry factory
+        assert k.mean == pytest.approx(mesh_stiffness(pair, "iso6336").mean, rel=1e-12)
+    finally:
+        registry.STIFFNESS_MODELS.unregister("test-const")
+        registry.LAWS.unregister("test-law")
+    assert "test-const" not in MODELS and MODELS == registry.STIFFNESS_MODELS.names()
+
+
+_NEW_MODEL = '''
+import numpy as np
+from gearctl.errors import InputError
+from gearctl.stiffness.energy import uniform_grid
+from gearctl.stiffness.result import MeshStiffness
+
+
+def constant(pair, n_points=None, stiffness=7.5e8, **opts):
+    """A throw-away model: a constant mesh stiffness [N/m]."""
+    if not hasattr(pair, "mesh_period"):
+        raise InputError(f"'pair' must be a GearPair (got {type(pair).__name__})")
+    theta = uniform_grid(pair.mesh_period, n_points or 100)
+    return MeshStiffness(pair=pair, model="tmp-constant", theta=theta,
+                         k=np.full(theta.shape, float(stiffness)), period=pair.mesh_period)
+'''
+
+_PROBE = '''
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from gearctl import registry
+# what one line in gearctl/registry.py does (it runs before anything reads the registry)
+registry.STIFFNESS_MODELS.register("tmp-constant", "tmp_model:constant", "a throw-away constant",
+                                   "gearctl.stiffness.result:MeshStiffness")
+import argparse, dataclasses
+from gearctl import config
+from gearctl.cli import build_parser, main
+import gearctl.stiffness
+parser = build_parser()
+sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+flags = {f"{cmd} {opt}": "tmp-constant" in [str(c) for c in (act.choices or ())]
+         for cmd, sp in sub.choices.items() for act in sp._actions for opt in act.option_strings
+         if act.choices and "energy" in [str(c) for c in act.choices]}
+meta = {f.name: f.metadata for f in dataclasses.fields(config.StiffnessConfig)}
+out = {"flags": flags, "config_models": "tmp-constant" in meta["models"]["choices"],
+       "table": "| `tmp-constant` | a throw-away constant |" in registry.STIFFNESS_MODELS.table(),
+       "stiffness_models": "tmp-constant" in gearctl.stiffness.MODELS}
+sys.stdout.write(json.dumps(out) + "\\n")
+sys.stdout.flush()
+sys.exit(main(["stiffness", "--model", "tmp-constant", "--json", "-q"]))
+'''
+
+
+def test_a_new_stiffness_model_needs_its_module_and_one_registration(tmp_path):
+    """Add a model as docs/developing.md says -- its module, one register() line -- and check
+    that the CLI's choices, the config schema, the docs table and mesh_stiffness all offer it
+    (in a fresh interpreter, where the registration runs before anything reads the registry, as
+    a line in gearctl/registry.py does)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    (tmp_path / "tmp_model.py").write_text(_NEW_MODEL, encoding="utf-8")
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root), "GEARCTL_QUIET": "1"}
+    run = subprocess.run([sys.executable, "-c", _PROBE, str(tmp_path)], capture_output=True,
+                         text=True, env=env, timeout=120)
+    assert run.returncode == 0, run.stderr
+    first, rest = run.stdout.split("\n", 1)
+    seen = json.loads(first)
+    stiffness_flags = [f"{cmd} {flag}" for key, cmd, flag in CLI_FLAGS if key == "stiffness"]
+    assert all(seen["flags"][f] for f in stiffness_flags), seen["flags"]
+    assert seen["config_models"] and seen["table"] and seen["stiffness_models"]
+    assert json.loads(rest)["k_mean_N_per_m"] == pytest.approx(7.5e8, rel=1e-12)
+
+
+def test_docs_tables_are_the_registries():
+    """docs/developing.md shows each registry's entries as Registry.table() prints them (a new
+    entry fails here until the table is pasted: `python -c "from gearctl.registry import
+    STIFFNESS_MODELS as r; print(r.table())"`)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "developing.md").read_text(encoding="utf-8")
+    for key, reg in registry.REGISTRIES.items():
+        assert reg.table() in text, f"docs/developing.md lacks the {key} table (Registry.table())"

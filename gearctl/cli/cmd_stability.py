@@ -63,6 +63,15 @@ def parse_grid(text: str, name: str, kind: str, low: float, high: float | None,
     return vals
 
 
+class _LawsOrShafts(tuple):
+    """``choices`` of ``--controller``: the registered laws (what --help and the contract test
+    list); any name passes argparse, since a train's shaft names are known only after --train
+    is read -- :func:`run` and :func:`run_train` validate it with a one-line error."""
+
+    def __contains__(self, item: object) -> bool:
+        return isinstance(item, str)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     from gearctl import defaults
     from gearctl.catalog import case_names
@@ -78,7 +87,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_pair_arguments(p)
     p.add_argument("--design", dest="case", metavar="NAME", default=None,
                    help="built-in gear pair: " + ", ".join(case_names()))
-    p.add_argument("--controller", default=None, metavar="LAW|SHAFT",
+    p.add_argument("--controller", default=None, metavar="LAW|SHAFT", choices=_LawsOrShafts(LAWS.names()),
                    help=f"control law: {', '.join(LAWS.names())} (default {defaults.CONTROLLER}; "
                    "baseline: closed loop only); with --train the shaft whose angle the exact "
                    "linearising law controls: output-shaft (default), input-shaft or a body name")
@@ -264,6 +273,11 @@ def run_train(args: argparse.Namespace) -> int:
         fl, ly = row.get("floquet"), row.get("lyapunov")
         if fl is not None and "skipped" in fl:
             lines.append(f"{head} Floquet skipped: {fl['skipped']}")
+        elif fl is not None and not fl["internal_resolved"]:
+            lines.append(f"{head} Floquet on {fl['common_period_s']:.4g} s does not resolve the "
+                         f"internal multipliers (normal-coordinate coupling "
+                         f"{fl['error_block_coupling']:.2g}: strongly contracting modes lost in "
+                         f"round-off); read the Lyapunov view")
         elif fl is not None:
             lines.append(f"{head} Floquet on {fl['common_period_s']:.4g} s "
                          f"({', '.join(f'{k} {v}' for k, v in fl['mesh_periods'].items())} mesh "

@@ -48,6 +48,7 @@ import numpy as np
 
 from gearctl._validate import check_finite, check_in, check_int, check_positive
 from gearctl.errors import InputError
+from gearctl.registry import LAWS
 from gearctl.sim.closed_loop import Controller
 
 __all__ = [
@@ -66,7 +67,8 @@ __all__ = [
     "parse_stiffness_spec",
 ]
 
-CONTROLLERS = ("baseline", "pinion", "gear")
+#: Law names: a live view of :data:`gearctl.registry.LAWS` (the registry is the single source).
+CONTROLLERS = LAWS.live_names()
 #: Harmonics of the "full" stiffness for laws that differentiate k (the gear law).
 FULL_HARMONICS = 40
 #: Third pole of the gear law's error dynamics [rad/s].
@@ -595,3 +597,8 @@ def _load_index(names: list[str]) -> int:
         if cand in names:
             return names.index(cand)
     raise InputError(f"the model has no load-torque parameter named 'T2' (parameters: {names})")
+
+
+def registry_law(pair: Any, stiffness: Any = None, *, kind: str, **kwargs: Any) -> Controller:
+    """Factory of :data:`gearctl.registry.LAWS` entries: :func:`make_controller` of ``kind``."""
+    return make_controller(kind, pair, stiffness, **kwargs)

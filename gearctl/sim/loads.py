@@ -242,3 +242,11 @@ def case_load(case: int, duration: float = 20.0, seed: int = 0) -> Load:
     if case == 3:
         return random_load(19.0, 21.0, 0.01, duration, seed)
     raise InputError(f"'case' must be one of 1, 2, 3 (got {case!r})")
+
+
+def registry_case(duration: float = 20.0, seed: int = 0, *, case: int) -> Load:
+    """Factory of :data:`gearctl.registry.LOAD_CASES` entries: :func:`case_load` with the
+    horizon ``duration`` [s] (> 0) and ``seed`` (in [0, 2**32 - 1]) validated."""
+    duration = check_positive("duration", duration, "s")
+    seed = check_int("seed", seed, minimum=0, maximum=2**32 - 1)
+    return case_load(case, duration=duration, seed=seed)

@@ -57,6 +57,11 @@ MAX_MESH_PERIODS = 400
 TARGET_LAMBDA_H = 0.5
 #: Fewest RK4 steps per period of the fastest mesh.
 MIN_STEPS_PER_MESH = 128
+#: RK4 steps x expression size above which the step is compiled to C (~5-10 s once, cached).
+COMPILE_ABOVE = 5e8
+#: Largest |upper-right block| / |M| of the monodromy in normal coordinates for which the
+#: internal multipliers count as resolved (the block is exactly zero in exact arithmetic).
+COUPLING_TOL = 1e-6
 
 
 def _controlled_body(train: Any, controlled: str) -> str:
@@ -224,7 +229,8 @@ def train_loop(train: Any, controlled: str = "output-shaft", speed: float = 400.
                      list(system.state_names), ratios, train, nj)
 
 
-def _step_function(loop: TrainLoop, dt: float, n_inner: int, n_cols: int) -> Any:
+def _step_function(loop: TrainLoop, dt: float, n_inner: int, n_cols: int,
+                   compiled: bool = False) -> Any:
     """One fold of ``n_inner`` RK4 steps of [x; Phi (n x n_cols); t]."""
     import casadi as ca
 
@@ -242,6 +248,10 @@ def _step_function(loop: TrainLoop, dt: float, n_inner: int, n_cols: int) -> Any
     xn = xk + dt / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
     Pn = Pk + dt / 6 * (k1P + 2 * k2P + 2 * k3P + k4P)
     step = ca.Function("rk4_var", [z], [ca.vertcat(xn, ca.reshape(Pn, n * n_cols, 1), tk + dt)])
+    if compiled:  # one RK4 step as C (cached on disk by gearctl's code generator), folded
+        from gearctl.symbolic.codegen import compile_function
+
+        step = compile_function(step)
     return step.fold(n_inner)
 
 
@@ -250,6 +260,10 @@ def _steps(loop: TrainLoop, mesh_period: float, steps_per_mesh: int | None) -> i
         return check_int("steps_per_mesh", steps_per_mesh, minimum=8, maximum=200_000)
     need = math.ceil(loop.lambda_max() * mesh_period / TARGET_LAMBDA_H)
     return max(MIN_STEPS_PER_MESH, need)
+
+
+def _compile(loop: TrainLoop, total_steps: int) -> bool:
+    return total_steps * int(loop.f.n_nodes()) > COMPILE_ABOVE
 
 
 def _fastest_mesh_period(loop: TrainLoop) -> float:
@@ -306,11 +320,23 @@ class TrainFloquet:
     error_block_coupling: float
 
     @property
+    def internal_resolved(self) -> bool:
+        """Whether the internal block is resolved: the upper-right block of the monodromy in
+        normal coordinates (exactly zero) is below :data:`COUPLING_TOL`. Strongly contracting
+        internal modes over a long common period (multipliers ~e^-30 and below, e.g. the
+        output-shaft law's mesh-damper modes) are lost in round-off of the ill-conditioned
+        transformation; the Lyapunov view (QR every mesh period) resolves them."""
+        return bool(self.error_block_coupling <= COUPLING_TOL)
+
+    @property
     def max_exponent_per_s(self) -> float:
         """max(-pole, largest internal exponent) [1/s]: the closed loop's largest Floquet
         exponent, with the error block's exactly known -pole (its r-fold defective multiplier
         e^{-pole T} is ill-conditioned in the monodromy matrix: perturbations of size eps split
-        it by eps^(1/r), so the raw largest exponent is not shown as the headline)."""
+        it by eps^(1/r), so the raw largest exponent is not shown as the headline). NaN when
+        the internal block is not resolved (:attr:`internal_resolved`)."""
+        if not self.internal_resolved:
+            return float("nan")
         return max(-self.pole, float(self.internal_exponents_per_s[0]))
 
     def summary(self) -> dict[str, Any]:
@@ -319,13 +345,14 @@ class TrainFloquet:
             "internal_floquet_exponents_per_s": [float(e) for e in self.internal_exponents_per_s],
             "internal_multiplier_moduli": [float(abs(m)) for m in self.internal_multipliers],
             "error_block_coupling": self.error_block_coupling,
+            "internal_resolved": self.internal_resolved,
             "method": "floquet", "motor_speed_rad_per_s": self.speed, "controlled": self.controlled,
             "relative_degree": self.relative_degree, "error_pole_per_s": self.pole,
             "common_period_s": self.period_s, "mesh_periods": dict(self.mesh_periods),
             "multiplier_moduli": [float(abs(m)) for m in self.multipliers],
             "floquet_exponents_per_s": [float(e) for e in self.exponents_per_s],
-            "max_exponent_per_s": self.max_exponent_per_s,
-            "stable": bool(self.max_exponent_per_s < 0),
+            "max_exponent_per_s": (self.max_exponent_per_s if self.internal_resolved else None),
+            "stable": (bool(self.max_exponent_per_s < 0) if self.internal_resolved else None),
             "orbit_residual": self.residual, "rk4_steps": self.steps,
             "wall_time_s": self.wall_time_s,
             "assumes": "exact linearising law with exact model and load; constant motor speed "
@@ -376,7 +403,8 @@ def train_floquet(train_or_loop: Any, controlled: str = "output-shaft", speed: f
                          f"(gearctl stability --train ... --method lyapunov)")
     n_steps = _steps(loop, Tmin, steps_per_mesh) * n_fast
     n = loop.n
-    run = _step_function(loop, T / n_steps, n_steps, n)
+    run = _step_function(loop, T / n_steps, n_steps, n,
+                         _compile(loop, n_steps * newton_iterations))
     nb = len(loop.train.bodies)
     S = np.zeros(n)
     for i, b in enumerate(loop.train.bodies):
@@ -505,7 +533,8 @@ def train_lyapunov(train_or_loop: Any, controlled: str = "output-shaft", speed: 
     n, r = loop.n, loop.relative_degree
     m = n - r
     tau = q * Tmin
-    run = _step_function(loop, Tmin / per_mesh, per_mesh * q, m)
+    run = _step_function(loop, Tmin / per_mesh, per_mesh * q, m,
+                         _compile(loop, per_mesh * (H + Tr)))
     n_trans, n_avg = math.ceil(Tr / q), max(2, H // q)
     x = loop.x_op
     # tangent frame in the invariant internal subspace {d xi = 0} (normal coordinates)

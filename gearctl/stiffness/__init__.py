@@ -24,14 +24,20 @@ from __future__ import annotations
 from typing import Any
 
 from gearctl._validate import check_in
+from gearctl.registry import STIFFNESS_MODELS
 from gearctl.stiffness.fourier import FourierSeries
 from gearctl.stiffness.result import MeshStiffness
 
-__all__ = ["MODELS", "FitDomainWarning", "FourierSeries", "IsoRangeWarning", "MeshStiffness",
-           "ModelComparison", "compare_models", "iso6336_stiffness", "mesh_stiffness"]
+__all__ = ["BUILTIN_MODELS", "MODELS", "FitDomainWarning", "FourierSeries", "IsoRangeWarning",
+           "MeshStiffness", "ModelComparison", "compare_models", "iso6336_stiffness",
+           "mesh_stiffness"]
 
-#: Names accepted by :func:`mesh_stiffness`.
-MODELS: tuple[str, ...] = ("energy", "energy-foundation", "iso6336", "fe")
+#: Names accepted by :func:`mesh_stiffness`: a live view of
+#: :data:`gearctl.registry.STIFFNESS_MODELS` (the registry is the single source).
+MODELS = STIFFNESS_MODELS.live_names()
+#: The models this module dispatches itself; any other registered model is built by its own
+#: registry factory ``(pair, n_points=None, **opts) -> MeshStiffness``.
+BUILTIN_MODELS = ("energy", "energy-foundation", "iso6336", "fe")
 
 
 def mesh_stiffness(pair: Any, model: str = "energy", n_points: int | None = None,
@@ -42,8 +48,10 @@ def mesh_stiffness(pair: Any, model: str = "energy", n_points: int | None = None
     ----------
     pair : GearPair or HelicalPair
         The gear pair (transverse contact ratio in (1, 2)); a helical pair is sliced.
-    model : {"energy", "energy-foundation", "iso6336", "fe"}
-        Stiffness model (see the module docstring).
+    model : str
+        Stiffness model: one of :data:`MODELS` -- the built-in "energy", "energy-foundation",
+        "iso6336", "fe" (see the module docstring) or any model registered in
+        :data:`gearctl.registry.STIFFNESS_MODELS` (built by its registry factory).
     n_points : int, optional
         Uniform pinion angles over the period (default 1,000; the FE model uses its own
         ``positions`` option instead).
@@ -58,6 +66,10 @@ def mesh_stiffness(pair: Any, model: str = "energy", n_points: int | None = None
     """
     check_in("model", model, MODELS)
     from gearctl.geometry import HelicalPair
+
+    if model not in BUILTIN_MODELS and not isinstance(pair, HelicalPair):
+        kwargs = dict(opts) if n_points is None else {**opts, "n_points": n_points}
+        return STIFFNESS_MODELS.build(model, pair, **kwargs)
 
     if isinstance(pair, HelicalPair):
         from gearctl.stiffness.helical import helical_mesh_stiffness

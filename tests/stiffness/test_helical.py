@@ -199,7 +199,7 @@ def test_cli_helical_json_and_errors(capsys):
     assert geo["helix_angle_rad"] == pytest.approx(BETA)
     assert geo["pinion"]["hand"] == "right" and geo["gear"]["hand"] == "left"
     assert geo["overlap_ratio"] == pytest.approx(20e-3 * math.sin(BETA) / (math.pi * 4e-3))
-    for argv in (["simulate", "--helix-angle", "15deg"], ["stiffness", "--slices", "8"],
+    for argv in (["derive", "--helix-angle", "15deg"], ["stiffness", "--slices", "8"],
                  ["geometry", "--helix-angle", "50deg"]):
         assert main(argv) == 2
         err = capsys.readouterr().err
