@@ -223,6 +223,7 @@ _PAIR_ONLY = ("case", "module", "teeth", "mate_teeth", "face_width", "helix_angl
 
 def run_train(args: argparse.Namespace) -> int:
     """``gearctl stability --train FILE``: Floquet / Lyapunov view of a train's closed loop."""
+    from gearctl.errors import SolverError
     from gearctl.models.train_config import load_train
     from gearctl.stability.train import train_floquet, train_loop, train_lyapunov
 
@@ -250,7 +251,7 @@ def run_train(args: argparse.Namespace) -> int:
         if args.method in ("floquet", "both"):
             try:
                 row["floquet"] = train_floquet(loop, steps_per_mesh=args.steps).summary()
-            except InputError as exc:
+            except (InputError, SolverError) as exc:
                 if args.method == "floquet":
                     raise
                 row["floquet"] = {"skipped": str(exc)}

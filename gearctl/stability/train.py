@@ -59,6 +59,9 @@ TARGET_LAMBDA_H = 0.5
 MIN_STEPS_PER_MESH = 128
 #: RK4 steps x expression size above which the step is compiled to C (~5-10 s once, cached).
 COMPILE_ABOVE = 5e8
+#: ln of the largest growth ratio between two re-orthonormalisations of the Lyapunov frame
+#: (round-off of 1e-16 may grow to 1e-8 relative before it is projected away).
+QR_GROWTH = math.log(1e8)
 #: Largest |upper-right block| / |M| of the monodromy in normal coordinates for which the
 #: internal multipliers count as resolved (the block is exactly zero in exact arithmetic).
 COUPLING_TOL = 1e-6
@@ -320,6 +323,13 @@ class TrainFloquet:
     error_block_coupling: float
 
     @property
+    def resolution_floor_per_s(self) -> float:
+        """Exponents below (ln|mu|_max + ln 1e-8) / T [1/s] are not resolved: a multiplier 1e-8
+        times the largest is at the round-off level of a monodromy matrix whose entries span the
+        angle and speed scales (shown as null in the summary; the Lyapunov view resolves them)."""
+        return float((math.log(abs(self.multipliers[0])) + math.log(1e-8)) / self.period_s)
+
+    @property
     def internal_resolved(self) -> bool:
         """Whether the internal block is resolved: the upper-right block of the monodromy in
         normal coordinates (exactly zero) is below :data:`COUPLING_TOL`. Strongly contracting
@@ -341,8 +351,11 @@ class TrainFloquet:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready numbers with units in the keys."""
+        floor = self.resolution_floor_per_s
         return {
-            "internal_floquet_exponents_per_s": [float(e) for e in self.internal_exponents_per_s],
+            "internal_floquet_exponents_per_s": [float(e) if e > floor else None
+                                                 for e in self.internal_exponents_per_s],
+            "resolution_floor_per_s": floor,
             "internal_multiplier_moduli": [float(abs(m)) for m in self.internal_multipliers],
             "error_block_coupling": self.error_block_coupling,
             "internal_resolved": self.internal_resolved,
@@ -425,7 +438,7 @@ def train_floquet(train_or_loop: Any, controlled: str = "output-shaft", speed: f
             break
         x0 = x0 - np.linalg.solve(M - np.eye(n), r)
     else:
-        if res > 1e-3:
+        if res > 1e-1:  # 1e-7 rad: beyond that the orbit is not found (ill-conditioned law)
             raise SolverError(f"train Floquet: Newton shooting for the periodic orbit did not "
                               f"converge (residual {res:.3g})")
     mu = np.linalg.eigvals(M)
@@ -501,6 +514,38 @@ class TrainLyapunov:
         }
 
 
+def _real_modal_basis(A: np.ndarray) -> np.ndarray:
+    """Real basis of eigenvectors of A (a complex pair a +- ib as the columns a, b), columns of
+    unit norm; the identity when A is defective or the basis is singular."""
+    lam, V = np.linalg.eig(A)
+    cols, done = [], set()
+    for i, li in enumerate(lam):
+        if i in done:
+            continue
+        v = V[:, i]
+        if abs(li.imag) > 1e-12 * max(abs(li), 1.0):
+            j = min((k for k in range(len(lam)) if k not in done and k != i),
+                    key=lambda k: abs(lam[k] - np.conj(li)), default=None)
+            done.update({i} if j is None else {i, j})
+            cols += [v.real, v.imag]
+        else:
+            done.add(i)
+            cols.append(v.real)
+    T = np.array(cols[:A.shape[0]]).T
+    T = T / np.maximum(np.linalg.norm(T, axis=0), 1e-300)
+    if T.shape != A.shape or not np.all(np.isfinite(T)) or np.linalg.cond(T) > 1e12:
+        return np.eye(A.shape[0])
+    return T
+
+
+def _internal_frame(Jz: np.ndarray, r: int) -> np.ndarray:
+    """Columns of inv(Jz) spanning {d xi = 0} (d eta = identity), computed with the rows of Jz
+    equilibrated (the output derivatives' rows are ~1e10 times the angles')."""
+    rows = np.linalg.norm(Jz, axis=1)
+    rows[rows == 0] = 1.0
+    return np.linalg.inv(Jz / rows[:, None])[:, r:] / rows[None, r:]
+
+
 def train_lyapunov(train_or_loop: Any, controlled: str = "output-shaft", speed: float = 400.0, *,
                    pole: float = 40.0, horizon_mesh_periods: int = 200,
                    transient_mesh_periods: int = 20, qr_mesh_periods: int = 1,
@@ -518,7 +563,8 @@ def train_lyapunov(train_or_loop: Any, controlled: str = "output-shaft", speed: 
         Discarded start (periods of the fastest mesh): the trajectory starts at the static
         operating point (on the zero-error manifold), the tangent frame orthonormal.
     qr_mesh_periods : int
-        Re-orthonormalisation interval (periods of the fastest mesh).
+        Longest re-orthonormalisation interval (periods of the fastest mesh); shorter where the
+        fastest rate |lambda|_max needs it (growth ratio <= 1e8 between two QR steps).
     steps_per_mesh : int, optional
         RK4 steps per period of the fastest mesh (default as :func:`train_floquet`).
     """
@@ -532,13 +578,25 @@ def train_lyapunov(train_or_loop: Any, controlled: str = "output-shaft", speed: 
     per_mesh = _steps(loop, Tmin, steps_per_mesh)
     n, r = loop.n, loop.relative_degree
     m = n - r
-    tau = q * Tmin
-    run = _step_function(loop, Tmin / per_mesh, per_mesh * q, m,
-                         _compile(loop, per_mesh * (H + Tr)))
-    n_trans, n_avg = math.ceil(Tr / q), max(2, H // q)
+    h = Tmin / per_mesh
+    # re-orthonormalise (and project back onto the invariant subspace) before the round-off
+    # leaking into the error directions can outgrow the internal directions: a growth ratio of
+    # at most e^QR_GROWTH at the fastest rate, and at most every qr_mesh_periods
+    chunk = max(1, min(per_mesh * q, int(QR_GROWTH / (loop.lambda_max() * h))))
+    tau = chunk * h
+    run = _step_function(loop, h, chunk, m, _compile(loop, per_mesh * (H + Tr)))
+    n_trans, n_avg = math.ceil(Tr * per_mesh / chunk), max(2, math.ceil(H * per_mesh / chunk))
     x = loop.x_op
-    # tangent frame in the invariant internal subspace {d xi = 0} (normal coordinates)
-    frame = np.linalg.inv(loop.to_normal_jacobian(x))[:, r:]
+    # tangent frame in the invariant internal subspace {d xi = 0} (normal coordinates), measured
+    # in the real modal basis T of the internal Jacobian at the start: in it a frozen damped
+    # oscillation is a scaled rotation (a normal matrix), so the finite-time estimate is not
+    # biased by ln(cond) / t of non-normal coordinates (any fixed T gives the same exponents)
+    Jz0 = loop.to_normal_jacobian(x)
+    F0 = _internal_frame(Jz0, r)
+    A_eta = (Jz0 @ np.array(loop.jac(x, 0.0), dtype=float) @ F0)[r:, :]
+    T_modal = _real_modal_basis(A_eta)
+    T_inv = np.linalg.inv(T_modal)
+    frame = F0 @ T_modal
     logs = np.zeros((n_avg, m))
     t = 0.0
     for k in range(n_trans + n_avg):
@@ -549,14 +607,14 @@ def train_lyapunov(train_or_loop: Any, controlled: str = "output-shaft", speed: 
         x, t = out[:n], float(out[-1])
         Jz = loop.to_normal_jacobian(x)
         W = (Jz @ out[n:n + n * m].reshape(n, m, order="F"))[r:, :]  # eta part; xi part is
-        Q, R = np.linalg.qr(W)  # round-off only, and dropped here (projection on the subspace)
+        Q, R = np.linalg.qr(T_inv @ W)  # round-off only, dropped here (projection)
         d = np.diag(R)
         Q = Q * np.where(d < 0, -1.0, 1.0)
         if k >= n_trans:
             logs[k - n_trans] = np.log(np.maximum(np.abs(d), 1e-300))
-        frame = np.linalg.inv(Jz)[:, r:] @ Q
+        frame = _internal_frame(Jz, r) @ (T_modal @ Q)
     expo = np.sort(logs.sum(axis=0) / (n_avg * tau))[::-1]
     half = logs[n_avg // 2:].sum(axis=0) / ((n_avg - n_avg // 2) * tau)
     return TrainLyapunov(loop.speed, loop.controlled, r, loop.pole, expo,
                          float(half.max()), n_avg * tau, n_trans * tau, tau,
-                         (n_trans + n_avg) * per_mesh * q, time.perf_counter() - t0)
+                         (n_trans + n_avg) * chunk, time.perf_counter() - t0)

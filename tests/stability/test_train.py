@@ -141,3 +141,31 @@ def test_cli_stability_train_json(capsys):
     assert row["floquet"]["stable"] and row["lyapunov"]["max_exponent_per_s"] == -40.0
     assert main(["stability", "--train", "two_stage", "--module", "3"]) == 2
     assert "apply to a gear pair" in capsys.readouterr().err
+
+
+def test_constant_stiffness_train_matches_its_internal_eigenvalues():
+    """Constant mesh stiffness: the closed loop is linear time-invariant, so its internal
+    exponents are the real parts of the zero dynamics' eigenvalues (NormalForm.internal_stability,
+    an independent route): the output-shaft law's mesh-damper modes (~-9e4, -2.3e5 1/s, beyond
+    what a monodromy over the common period resolves) and the input-shaft law's two damped pairs."""
+    import dataclasses
+
+    from gearctl.models.train_config import load_train
+
+    base = load_train("two_stage")
+    train = dataclasses.replace(base, meshes=tuple(dataclasses.replace(m, stiffness=6e8)
+                                                   for m in base.meshes))
+    for shaft, rel in (("output-shaft", 2e-3), ("input-shaft", 2e-3)):
+        loop = train_loop(train, shaft, 400.0)
+        system = train.system(loop.controlled)
+        x, _, p = train.operating_point(system, 400.0)
+        eig = np.sort(np.real(system.normal_form().internal_stability(x, p).eigenvalues))[::-1]
+        ly = train_lyapunov(loop, horizon_mesh_periods=20, transient_mesh_periods=2)
+        if shaft == "output-shaft":  # two real modes
+            assert ly.exponents_per_s == pytest.approx(eig, rel=rel)
+            assert not train_floquet(loop).internal_resolved  # said, not shown as a number
+        else:  # two complex pairs: each pair's mean is its real part
+            got = [np.mean(ly.exponents_per_s[:2]), np.mean(ly.exponents_per_s[2:])]
+            assert got == pytest.approx([eig[0], eig[2]], rel=rel)
+            fl = train_floquet(loop)
+            assert fl.internal_exponents_per_s == pytest.approx(eig, rel=1e-5)
