@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--plot must name a .png or .svg file (got {str(args.plot)!r})")
     if args.steps is not None and not 8 <= args.steps <= 200_000:
         raise InputError(f"--steps must be in [8, 200000] (got {args.steps})")
-    kw: dict[str, Any] = {"pair": pair_from_args(args), "plant_model": args.plant_model,
+    kw: dict[str, Any] = {"pair": pair_from_args(args, helical=True), "plant_model": args.plant_model,
                           "controller_model": args.controller_model,
                           "controller_stiffness": args.controller_stiffness,
                           "load_knowledge": args.load_knowledge}

@@ -162,7 +162,12 @@ class PiecewiseStiffness:
     piece with ``if_else`` on the floor-reduced angle, so the jumps are exact (no smearing) and
     cost nothing; inside a piece the expression is smooth and CasADi differentiates it (the gear
     law needs dk/dtheta). The Dirac part of dk/dtheta at a jump is not represented -- no finite
-    model can cancel it. A curve without breaks is one piece over [0, P).
+    model can cancel it. A curve without breaks is one piece over [0, P) -- except a helical
+    pair's sliced curve (``info["method"] == "slicing"``), the spur section's curve averaged over
+    a window of eps_beta mesh periods: continuous in the limit of many slices, with kinks where a
+    window end crosses a spur break (b and b - eps_beta P); the pieces end there (one degree-10
+    piece missed the curve by 3.5 % of its mean for the default pair at 15 deg; with the kinks
+    the fit error, 0.4 %, is the 64 slices' own step size).
 
     Parameters
     ----------
@@ -183,8 +188,8 @@ class PiecewiseStiffness:
         self.degree = check_int("degree", degree, minimum=0, maximum=40)
         P = self.period = float(stiffness.period)
         breaks = sorted(float(b) % P for b in (getattr(stiffness, "breaks", ()) or ()))
-        if not breaks:
-            breaks = [0.0]
+        if not breaks:  # a helical (sliced) curve: piece ends at the kinks of its window average
+            breaks = _slicing_kinks(stiffness) or [0.0]
         self.breaks = tuple(breaks)
         self.pieces: list[tuple[float, float, np.ndarray]] = []
         ends = [*breaks[1:], breaks[0] + P]
@@ -234,6 +239,18 @@ class PiecewiseStiffness:
         """Cache-key description."""
         return {"piecewise": self.model, "scale": self.scale, "offset": self.offset,
                 "breaks": list(self.breaks), "coef": [p[2].tolist() for p in self.pieces]}
+
+
+def _slicing_kinks(stiffness: Any) -> list[float]:
+    """Kinks [rad] in [0, P) of a sliced helical curve (see :class:`PiecewiseStiffness`)."""
+    info = getattr(stiffness, "info", None) or {}
+    if info.get("method") != "slicing" or not info.get("overlap_ratio"):
+        return []
+    from gearctl.stiffness import mesh_stiffness
+
+    spur = mesh_stiffness(stiffness.pair, "iso6336", n_points=64)  # the section's contact changes
+    P, w = float(stiffness.period), float(info["overlap_ratio"]) * float(stiffness.period)
+    return sorted({(float(b) - o) % P for b in spur.breaks for o in (0.0, w)})
 
 
 class RecurrenceFourier:

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from gearctl.errors import InputError
+from gearctl.models._common import spur_section
 from gearctl.stability.floquet import PeriodicSystem
 
 __all__ = ["VIEWS", "PieceStiffness", "closed_loop_system", "internal_system", "loop_config"]
@@ -184,7 +185,7 @@ def internal_system(cfg: Any) -> PeriodicSystem:
                          "dynamics: use view='closed_loop'")
     pw = _piecewise(_true_curve(cfg))
     segs, events, theta_start = _segments(pw)
-    pair = cfg.pair
+    pair = spur_section(cfg.pair)  # a helical pair: its transverse section (the 2-DOF model's)
     ratio = float(pair.gear_ratio)
     P = pw.period
     T2 = float(cfg.load.nominal)
@@ -376,7 +377,7 @@ def closed_loop_system(cfg: Any) -> PeriodicSystem:
     idx = loop0.plant.index
     t, x, w, q = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("w"), ca.SX.sym("q", 1)
     angle = ca.Function("angle", [t, x, w, q], [x[idx["theta1"]]])
-    pair = cfg.pair
+    pair = spur_section(cfg.pair)  # a helical pair: its transverse section (the 2-DOF model's)
     ratio = float(pair.gear_ratio)
     n_obs = 1 if cfg.load_knowledge == "estimated" else 0
     names = (["theta1", "theta2", "omega1", "omega2"] + (["observer"] if n_obs else [])

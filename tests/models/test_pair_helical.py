@@ -159,3 +159,17 @@ def test_cli_simulate_helical(capsys):
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert out["steps"] == 4000 and math.isfinite(out["gear_speed_ripple_p2p_rad_per_s"])
+
+
+def test_plant_stiffness_of_a_helical_pair_follows_the_sliced_curve(helical15):
+    """The closed loop's piecewise plant stiffness ends its pieces at the sliced curve's kinks:
+    within the 64 slices' own step (0.5 % of the mean), where one piece missed it by 3.5 %."""
+    from gearctl.sim.controllers import PiecewiseStiffness
+    from gearctl.stiffness import mesh_stiffness
+
+    k = mesh_stiffness(helical15, "energy")
+    pw = PiecewiseStiffness(k)
+    assert len(pw.pieces) == 4
+    th = np.linspace(0.0, k.period, 4001)
+    err = np.abs(pw.evaluate(th) - k.evaluate(th)).max() / k.mean
+    assert err < 5e-3

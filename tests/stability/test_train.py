@@ -169,3 +169,19 @@ def test_constant_stiffness_train_matches_its_internal_eigenvalues():
             assert got == pytest.approx([eig[0], eig[2]], rel=rel)
             fl = train_floquet(loop)
             assert fl.internal_exponents_per_s == pytest.approx(eig, rel=1e-5)
+
+
+def test_helical_pair_closes_the_spur_pairs_band(default_pair):
+    """The pinion law's internal view on the energy plant at zeta 0.03: the spur pair's second
+    instability region near 920 rad/s (docs/stability.md) closes for the 15 deg helical pair
+    (eps_beta 0.41: the sliced stiffness ripples less)."""
+    from gearctl.geometry import HelicalPair
+    from gearctl.stability import stability_chart
+
+    speeds = np.linspace(880.0, 960.0, 41)
+    kw = {"plant_model": "energy", "damping_ratios": [0.03]}
+    spur = stability_chart("pinion", speeds, pair=default_pair, **kw)
+    hel = stability_chart("pinion", speeds, pair=HelicalPair.from_spur(default_pair, math.radians(15)),
+                          **kw)
+    assert spur.summary()["max_growth_rate_per_s"] > 100.0
+    assert hel.summary()["max_growth_rate_per_s"] < 0.0 and not hel.summary()["bands"]
