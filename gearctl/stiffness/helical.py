@@ -42,6 +42,7 @@ import numpy as np
 from gearctl._validate import check_in, check_int
 from gearctl.errors import InputError
 from gearctl.geometry import HelicalPair
+from gearctl.registry import STIFFNESS_MODELS
 from gearctl.stiffness.result import MeshStiffness
 
 __all__ = ["DEFAULT_SLICES", "HELICAL_MODELS", "helical_mesh_stiffness"]
@@ -50,8 +51,9 @@ __all__ = ["DEFAULT_SLICES", "HELICAL_MODELS", "helical_mesh_stiffness"]
 DEFAULT_SLICES = 64
 #: Grid of the transverse section's analytical curve that the slices interpolate.
 SECTION_POINTS = 4000
-#: Models the slicing method accepts.
-HELICAL_MODELS = ("energy", "energy-foundation", "iso6336", "fe")
+#: Models the slicing method accepts: every registered stiffness model (each slice is a transverse
+#: spur section, which any model can evaluate); a live view of the registry.
+HELICAL_MODELS = STIFFNESS_MODELS.live_names()
 
 
 def slice_offsets(pair: HelicalPair, n_slices: int) -> np.ndarray:
