@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -99,7 +100,130 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from gearctl.drive.cli import add_drive_arguments
 
     add_drive_arguments(p)
+    add_nmpc_arguments(p)
     p.set_defaults(handler=run)
+
+
+def add_nmpc_arguments(p: argparse.ArgumentParser) -> None:
+    """``--controller nmpc`` and its flags (issue 16; gearctl.optimal.nmpc, docs/optimal.md).
+
+    The NMPC is a separate controller kind, not a registry law: it has no error-dynamics gains,
+    no continuous-time Controller and no stability/margins view, so it is offered here only.
+    """
+    from gearctl.registry import LAWS
+
+    p.add_argument("--controller", choices=(*LAWS.names(), "nmpc"), default=defaults.CONTROLLER,
+                   help="baseline PI speed servo, the thesis' collocated law, the output-shaft "
+                   f"law with integral action (default {defaults.CONTROLLER}; see docs/design.md), "
+                   "or nmpc: nonlinear MPC at --sample-time (docs/optimal.md)")
+    g = p.add_argument_group("nonlinear MPC (--controller nmpc; docs/optimal.md)")
+    g.add_argument("--horizon", type=int, default=10, help="NMPC horizon N [samples] (default 10)")
+    g.add_argument("--harmonics", type=int, default=5,
+                   help="Fourier harmonics of the stiffness in the NMPC's model (default 5)")
+    g.add_argument("--rti", dest="nmpc_mode", action="store_const", const="rti", default="rti",
+                   help="real-time iteration: one warm-started SQP step per sample (default)")
+    g.add_argument("--full", dest="nmpc_mode", action="store_const", const="full",
+                   help="solve to convergence at every sample")
+    g.add_argument("--solver", default=None, choices=("ipopt", "fatrop", "qrqp", "osqp", "hpipm"),
+                   help="NMPC solver: ipopt/fatrop (--full) or the QP of the SQP step qrqp/osqp/hpipm "
+                   "(default qrqp with --rti, ipopt with --full)")
+    g.add_argument("--computation-delay", dest="nmpc_delay", default="ignored",
+                   help="NMPC computation time: ignored (acts at the sample), measured (the solve "
+                   "time rounded up to samples, the controller busy meanwhile) or a fixed number of "
+                   "samples (default ignored)")
+    g.add_argument("--t-start", type=Quantity("time", "--t-start"), default=None,
+                   help=unit_help("time", "NMPC: start on the reference at this time, from the static "
+                                  "operating point (default 0)"))
+    g.add_argument("--nmpc-weights", default=None, metavar="WA,WS,WACC,WU,WR",
+                   help="NMPC stage weights on gear angle, gear speed, gear acceleration, torque above "
+                   "feed-forward, torque rate, each >= 0 (default 1e4,1,1e-6,1e-3,1e-6)")
+
+
+def _run_nmpc(args: argparse.Namespace) -> int:
+    """``simulate --controller nmpc`` (gearctl.optimal.nmpc.simulate_nmpc)."""
+    from gearctl._io import atomic_write_json
+    from gearctl.errors import InputError, Interrupted
+    from gearctl.optimal.nmpc import simulate_nmpc
+    from gearctl.sim.cases import scenario
+
+    flags = {"Ts": "--sample-time", "horizon": "--horizon", "harmonics": "--harmonics",
+             "solver": "--solver", "torque_limit": "--torque-limit", "delay": "--computation-delay",
+             "t_start": "--t-start", "weights": "--nmpc-weights", "t_end": "--t-end", "dt": "--dt",
+             "mode": "--rti/--full"}
+    if args.sample_time is None:
+        raise InputError("--controller nmpc needs --sample-time (e.g. 100us)")
+    for flag, value in (("--encoder-counts", args.encoder_counts), ("--observer",
+                        None if args.observer == "none" else args.observer),
+                        ("--current-bandwidth", args.current_bandwidth), ("--torque-rate-limit",
+                        args.torque_rate_limit), ("--speed-filter", args.speed_filter_bandwidth),
+                        ("--delay", args.drive_delay or None)):
+        if value is not None:
+            raise InputError(f"{flag} is not available with --controller nmpc (use "
+                             "--computation-delay for the NMPC's delay)")
+    weights = None
+    if args.nmpc_weights is not None:
+        try:
+            weights = [float(v) for v in args.nmpc_weights.split(",")]
+        except ValueError:
+            raise InputError(f"--nmpc-weights must be 5 comma-separated numbers (got "
+                             f"{args.nmpc_weights!r})") from None
+    profile = None
+    if args.profile is not None:
+        from gearctl.sim.reference import AccelerationProfile
+
+        profile = AccelerationProfile.from_csv(args.profile)
+    try:
+        cfg = scenario(profile=profile, case=args.load_case, controller="gear", plant=args.plant,
+                       plant_model=args.plant_model, load_knowledge=args.load_knowledge,
+                       damping_ratio=args.damping_ratio, dt=args.dt, t_end=args.t_end,
+                       initial=args.initial, seed=args.seed, pair=pair_from_args(args))
+        torque_limit = 60.0 if args.torque_limit is None else args.torque_limit
+        res = simulate_nmpc(cfg, Ts=args.sample_time, horizon=args.horizon,
+                            harmonics=args.harmonics, mode=args.nmpc_mode, solver=args.solver,
+                            torque_limit=torque_limit, weights=weights, delay=args.nmpc_delay,
+                            t_start=0.0 if args.t_start is None else args.t_start,
+                            quiet=args.quiet)
+    except InputError as exc:
+        msg = str(exc)
+        for name, flag in {**_FLAGS, **flags}.items():
+            msg = msg.replace(f"'{name}'", f"'{flag}'")
+        raise InputError(msg) from None
+    except Interrupted as exc:
+        if exc.partial is not None:  # the computed samples are kept, marked as interrupted
+            summary = exc.partial.summary()
+            if args.out is not None:
+                args.out.mkdir(parents=True, exist_ok=True)
+                atomic_write_json(args.out / "partial_summary.json", to_jsonable(summary))
+            sys.stderr.write(f"interrupted at t = {summary['t_reached_s']:.6g} s after "
+                             f"{summary['n_samples']} samples; metrics of the computed part:\n")
+            sys.stderr.write(json.dumps(to_jsonable(summary), indent=1) + "\n")
+        raise
+    summary = res.summary()
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(args.out / "summary.json", to_jsonable(summary))
+    if args.json:
+        print_json(summary)
+        return 0
+    s = summary
+    sys.stdout.write("\n".join([
+        f"NMPC ({s['solver']}), Ts {s['Ts_s'] * 1e6:g} us, horizon {s['horizon']}, "
+        f"{s['harmonics']} harmonics, |T1| <= {s['torque_limit_N_m']:g} N*m, computation delay "
+        f"{s['delay']}; t = {s['t_start_s']:g} .. {s['t_reached_s']:g} s, case {args.load_case}, "
+        f"{args.plant_model} plant",
+        f"  solves {s['n_solves']} ({s['n_failed_solves']} failed), solve time mean / p99 "
+        f"{s['solve_time_mean_s'] * 1e3:.3g} / {s['solve_time_p99_s'] * 1e3:.3g} ms "
+        f"({'real time' if s['real_time_at_this_Ts'] else 'NOT real time'} at this Ts), delay "
+        f"mean {s['delay_samples_mean']:.3g} samples",
+        f"  gear speed ripple p2p/RMS {s['gear_speed_ripple_p2p_rad_per_s']:.4g} / "
+        f"{s['gear_speed_ripple_rms_rad_per_s']:.4g} rad/s (window from "
+        f"{s['steady_window_start_s']:g} s{', truncated' if s['steady_window_truncated'] else ''})",
+        f"  gear error steady mean    {s['gear_tracking_error_steady_mean_rad']:.4g} rad, speed "
+        f"{s['gear_speed_error_steady_mean_rad_per_s']:.4g} rad/s",
+        f"  input torque peak / RMS   {s['peak_input_torque_N_m']:.4g} / "
+        f"{s['rms_input_torque_N_m']:.4g} N*m",
+        f"  dynamic factor            {s['dynamic_factor']:.4g}"]) + "\n")
+    return 0
 
 
 #: scenario() parameter names that are flags of this command (messages name the flags).
@@ -112,6 +236,10 @@ _FLAGS = {"t_end": "--t-end", "dt": "--dt", "rtol": "--rtol", "output_rate": "--
 def run(args: argparse.Namespace) -> int:
     from gearctl.errors import InputError
 
+    if args.controller == "nmpc":
+        return _run_nmpc(args)
+    if args.t_start is not None:
+        raise InputError("--t-start is only used with --controller nmpc")
     try:
         return _run(args)
     except InputError as exc:

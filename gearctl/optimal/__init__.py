@@ -8,6 +8,9 @@
     Receding-horizon MPC with its own zero-order hold: a generic multiple-shooting core (IPOPT
     to convergence or one warm-started SQP step per sample) and the 2-DOF pair's NMPC with a
     Fourier stiffness model against the true piecewise plant.
+``gearctl.optimal.nmpc``
+    The NMPC in the loop of a ``simulate`` scenario (``gearctl simulate --controller nmpc``):
+    reference, load case and true plant of the scenario, computation time ignored or as a delay.
 ``gearctl.optimal.runup``
     Optimal run-up reference: piecewise-constant jerk by multiple shooting on the rigid-body
     model (jerk or torque-squared objective, torque and jerk limits).
@@ -29,6 +32,7 @@ from gearctl.optimal.gains import (
 )
 from gearctl.optimal.hurwitz import hurwitz_minors, pole_region_constraints
 from gearctl.optimal.mpc import MPC, MPCRun, compare_with_gear_law, gear_nmpc, simulate_mpc
+from gearctl.optimal.nmpc import NMPCResult, build_nmpc, simulate_nmpc
 from gearctl.optimal.runup import RunUpResult, minimum_time, optimal_runup
 
 __all__ = [
@@ -36,8 +40,10 @@ __all__ = [
     "GainTuningResult",
     "GainWindow",
     "MPCRun",
+    "NMPCResult",
     "RunUpResult",
     "SolverStats",
+    "build_nmpc",
     "compare_with_gear_law",
     "gear_nmpc",
     "hurwitz_minors",
@@ -46,5 +52,6 @@ __all__ = [
     "optimal_runup",
     "pole_region_constraints",
     "simulate_mpc",
+    "simulate_nmpc",
     "tune_gains",
 ]

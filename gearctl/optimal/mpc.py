@@ -1,7 +1,8 @@
 """Receding-horizon (nonlinear) MPC with its own zero-order hold (issue 16.1).
 
-The sampled-data closed loop of ``gearctl.drive`` is not on main yet, so this module holds the
-torque itself: at every sample t_k = k Ts the controller measures the plant state, solves its
+This module holds the torque itself (the compiled sampled-data loop of ``gearctl.drive`` cannot
+call a solver per sample); see :mod:`gearctl.optimal.nmpc` for the NMPC inside a ``simulate``
+scenario: at every sample t_k = k Ts the controller measures the plant state, solves its
 horizon problem and applies u_k, held constant over [t_k, t_k + Ts) (zero-order hold). The
 computation time is *ignored* in the simulation (the torque acts at t_k) and *measured* per
 sample, so one can say at which Ts the controller would run in real time.
@@ -11,10 +12,16 @@ reference time), a stage cost l(x, u, u_prev, p), box limits on u, a horizon N; 
 shooting (states and inputs are decision variables, x_{i+1} = F(x_i, u_i) as equality
 constraints). Two modes:
 
-* ``"full"``: IPOPT to convergence at every sample (the robust reference);
+* ``"full"``: to convergence at every sample: IPOPT (the robust reference), FATROP (interior
+  point exploiting the stage structure, detected by ``structure_detection='auto'``) or
+  ``sqpmethod`` with a QP solver;
 * ``"rti"``: real-time iteration -- one SQP step (``sqpmethod`` with ``max_iter`` 1) from the
-  previous solution shifted by one sample (primal and constraint multipliers), its QP solved by
-  'qrqp' (CasADi's active-set QP, default) or 'osqp'.
+  previous solution shifted by one sample (primal and multipliers), its QP solved by 'qrqp'
+  (CasADi's active-set QP, default), 'osqp' or 'hpipm' (Riccati-based, given the OCP structure
+  N, nx, nu, ng per stage).
+
+Every problem is built with ``expand=True`` (SX evaluation of the whole NLP), which made the
+solves ~10x faster than MX evaluation here.
 
 :func:`gear_nmpc` builds it for the 2-DOF pair: model = pair2dof with the mesh stiffness as
 ``harmonics`` Fourier harmonics, RK4 with ``substeps`` steps per sample; cost on the gear-speed
@@ -38,9 +45,12 @@ from gearctl.optimal.gains import SolverStats
 __all__ = ["MPC", "MPCRun", "compare_with_gear_law", "gear_nmpc", "simulate_mpc"]
 
 MODES = ("full", "rti")
-#: QP solvers of the RTI step. HPIPM is shipped too but needs the OCP structure (N, nx, nu
-#: per stage) passed as options, which this generic core does not do yet.
-QP_SOLVERS = ("qrqp", "osqp")
+#: Solvers: NLP solvers for 'full' (IPOPT, FATROP with the OCP structure detected), QP solvers of
+#: the SQP step ('rti': one step; 'full': sqpmethod to convergence). HPIPM gets the OCP
+#: structure (N, nx, nu, ng per stage) from the stage-wise ordering below.
+NLP_SOLVERS = ("ipopt", "fatrop")
+QP_SOLVERS = ("qrqp", "osqp", "hpipm")
+SOLVERS = NLP_SOLVERS + QP_SOLVERS
 
 
 def _curve(pair: Any, model: str) -> Any:
@@ -54,8 +64,25 @@ def _curve(pair: Any, model: str) -> Any:
         return mesh_stiffness(pair, model=model)
 
 
+def _qp_options(name: str, N: int, nx: int, nu: int) -> dict[str, Any]:
+    if name == "qrqp":
+        return {"print_iter": False, "print_header": False, "error_on_fail": False}
+    if name == "osqp":
+        return {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000},
+                "error_on_fail": False}
+    # HPIPM: stage k holds x_k (nx) and u_k (nu, none at the last stage); the only general
+    # constraint is x_0 = x0 at stage 0 (the input limits are bounds), the gaps are the dynamics
+    return {"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [nx] + [0] * N,
+            "error_on_fail": False, "hpipm": {"iter_max": 100}}
+
+
 class MPC:
     """Multiple-shooting MPC of a discrete model (module docstring).
+
+    The state is augmented with the previous input, z = [x; u_prev] (so a rate cost stays
+    inside one stage), the decision vector is ordered stage-wise, w = [z_0, u_0, z_1, u_1, ...,
+    z_N], and the constraints g = [z_1 - (F(x_0, u_0), u_0), z_0 - (x0, u_prev), z_2 - ...]:
+    the form FATROP's structure detection and HPIPM's stage structure need.
 
     Parameters
     ----------
@@ -64,109 +91,162 @@ class MPC:
     stage : callable
         ``stage(x, u, u_prev, p) -> scalar`` CasADi expression (the cost of one sample).
     nx, nu, n_p : int
-        Sizes of x, u and p.
+        Sizes of x, u and p (the parameter vector of the whole horizon).
     N : int
         Horizon (samples, >= 1).
     u_min, u_max : float or array, optional
-        Input limits (None: unbounded).
+        Input limits (None: unbounded); bounds on the u_k.
     mode : str
-        'full' (IPOPT) or 'rti' (one SQP step per sample).
-    qpsol : str
-        QP solver of the RTI step ('qrqp' or 'osqp').
+        'full' (to convergence) or 'rti' (one SQP step per sample, warm-started).
+    solver : str, optional
+        One of :data:`SOLVERS`: 'ipopt' or 'fatrop' (full only), 'qrqp', 'osqp' or 'hpipm' (the
+        QP of sqpmethod). Default: 'ipopt' for full, 'qrqp' for rti.
+    qpsol : str, optional
+        Former name of ``solver`` for the RTI QP (kept; ignored in 'full' mode without ``solver``).
     p_step : callable, optional
         ``p_step(p, i) -> p_i`` the parameters at stage i of the horizon (e.g. the reference
-        time advanced by i Ts); default: the same p at every stage.
+        at t + i Ts); default: the same p at every stage.
+    terminal : callable, optional
+        ``terminal(x_N, p_N)`` terminal cost.
+    max_iter : int
+        Iteration limit of the 'full' mode.
     """
 
     def __init__(self, F: Any, stage: Callable[..., Any], nx: int, nu: int, n_p: int, N: int, *,
-                 u_min: Any = None, u_max: Any = None, mode: str = "rti", qpsol: str = "qrqp",
-                 p_step: Callable[[Any, int], Any] | None = None, terminal: Callable[..., Any] | None = None):
+                 u_min: Any = None, u_max: Any = None, mode: str = "rti", solver: str | None = None,
+                 qpsol: str | None = None, p_step: Callable[[Any, int], Any] | None = None,
+                 terminal: Callable[..., Any] | None = None, max_iter: int = 200):
         import casadi as ca
 
         self.N = check_int("horizon", N, 1, 10_000)
         self.mode = check_in("mode", mode, MODES)
-        self.qpsol = check_in("qpsol", qpsol, QP_SOLVERS)
+        if solver is None:
+            solver = (qpsol or "qrqp") if self.mode == "rti" else "ipopt"
+        self.solver_kind = check_in("solver", solver, SOLVERS)
+        if self.mode == "rti" and solver in NLP_SOLVERS:
+            raise InputError(f"'solver' = {solver!r} is an interior-point NLP solver; the real-time "
+                             f"iteration is one SQP step: choose one of {list(QP_SOLVERS)}, or "
+                             "mode 'full'")
+        self.qpsol = solver if solver in QP_SOLVERS else None
+        max_iter = check_int("max_iter", max_iter, 1, 100_000)
         self.nx, self.nu, self.n_p = int(nx), int(nu), int(n_p)
-        X = ca.MX.sym("X", nx, self.N + 1)
-        U = ca.MX.sym("U", nu, self.N)
+        N = self.N
+        # the state is augmented with the previous input (z = [x; u_prev]) so that a rate cost on
+        # u_k - u_{k-1} stays inside one stage: no cross-stage Hessian block (HPIPM, FATROP)
+        nz = nx + nu
+        Z = [ca.MX.sym(f"z{i}", nz) for i in range(N + 1)]
+        U = [ca.MX.sym(f"u{i}", nu) for i in range(N)]
         x0 = ca.MX.sym("x0", nx)
         up = ca.MX.sym("u_prev", nu)
         p = ca.MX.sym("p", n_p)
         J = 0
-        g = [X[:, 0] - x0]
-        u_last = up
-        for i in range(self.N):
+        w: list[Any] = []
+        g: list[Any] = []
+        for i in range(N):
             pi = p if p_step is None else p_step(p, i)
-            J = J + stage(X[:, i], U[:, i], u_last, pi)
-            g.append(F(X[:, i], U[:, i], pi) - X[:, i + 1])
-            u_last = U[:, i]
+            xi, ui_prev = Z[i][:nx], Z[i][nx:]
+            w += [Z[i], U[i]]
+            J = J + stage(xi, U[i], ui_prev, pi)
+            g.append(Z[i + 1] - ca.vertcat(F(xi, U[i], pi), U[i]))
+            if i == 0:
+                g.append(Z[0] - ca.vertcat(x0, up))
+        w.append(Z[N])
         if terminal is not None:
-            J = J + terminal(X[:, self.N], p if p_step is None else p_step(p, self.N))
-        w = ca.vertcat(ca.vec(X), ca.vec(U))
-        self._nw = w.shape[0]
-        nlp = {"x": w, "f": J, "g": ca.vertcat(*g), "p": ca.vertcat(x0, up, p)}
-        if self.mode == "full":
-            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                    "ipopt.tol": 1e-8, "ipopt.max_iter": 200}
-            self.solver = ca.nlpsol("mpc_full", "ipopt", nlp, opts)
+            J = J + terminal(Z[N][:nx], p if p_step is None else p_step(p, N))
+        wv = ca.vertcat(*w)
+        self._nw = wv.shape[0]
+        gv = ca.vertcat(*g)
+        nlp = {"x": wv, "f": J, "g": gv, "p": ca.vertcat(x0, up, p)}
+        common = {"expand": True, "print_time": False}
+        if solver == "ipopt":
+            opts = {**common, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
+                    "ipopt.max_iter": max_iter}
+            self.solver = ca.nlpsol("mpc_ipopt", "ipopt", nlp, opts)
             self.solver_name = "ipopt"
+        elif solver == "fatrop":
+            opts = {**common, "structure_detection": "auto", "equality": [True] * gv.shape[0],
+                    "fatrop.print_level": 0, "fatrop.max_iter": max_iter, "fatrop.tol": 1e-8}
+            self.solver = ca.nlpsol("mpc_fatrop", "fatrop", nlp, opts)
+            self.solver_name = "fatrop"
         else:
-            qp_opts = {"qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
-                       "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
-                                         "max_iter": 20000}, "error_on_fail": False},
-                       "hpipm": {"error_on_fail": False}}[self.qpsol]
-            opts = {"qpsol": self.qpsol, "qpsol_options": qp_opts, "max_iter": 1,
-                    "print_header": False, "print_iteration": False, "print_time": False,
-                    "print_status": False, "error_on_fail": False,
+            opts = {**common, "qpsol": solver, "qpsol_options": _qp_options(solver, N, nz, nu),
+                    "max_iter": 1 if self.mode == "rti" else max_iter, "print_header": False,
+                    "print_iteration": False, "print_status": False, "error_on_fail": False,
                     "hessian_approximation": "exact"}
-            self.solver = ca.nlpsol("mpc_rti", "sqpmethod", nlp, opts)
-            self.solver_name = f"sqpmethod+{self.qpsol}"
-        nx_all = nx * (self.N + 1)
+            if self.mode == "full":
+                opts["tol_pr"] = opts["tol_du"] = 1e-9
+            self.solver = ca.nlpsol(f"mpc_sqp_{solver}", "sqpmethod", nlp, opts)
+            self.solver_name = f"sqpmethod+{solver}" + (" (RTI)" if self.mode == "rti" else "")
+        stage_len = nz + nu
         lbw = -np.inf * np.ones(self._nw)
         ubw = np.inf * np.ones(self._nw)
+        iu = np.array([i * stage_len + nz + j for i in range(N) for j in range(nu)], dtype=int)
         if u_min is not None:
-            lbw[nx_all:] = np.tile(np.broadcast_to(np.asarray(u_min, float), (nu,)), self.N)
+            lbw[iu] = np.tile(np.broadcast_to(np.asarray(u_min, float), (nu,)), N)
         if u_max is not None:
-            ubw[nx_all:] = np.tile(np.broadcast_to(np.asarray(u_max, float), (nu,)), self.N)
+            ubw[iu] = np.tile(np.broadcast_to(np.asarray(u_max, float), (nu,)), N)
         self.lbw, self.ubw = lbw, ubw
+        self._iu = iu
+        self._ix = np.array([i * stage_len + j for i in range(N + 1) for j in range(nz)], dtype=int)
+        self._nz = nz
         self._w: np.ndarray | None = None
         self._lam_g: np.ndarray | None = None
+        self._lam_x: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self._w = self._lam_g = self._lam_x = None
 
     def solve(self, x0: Any, u_prev: Any, p: Any) -> tuple[np.ndarray, SolverStats]:
         """Solve at state ``x0``; return the first input and the solver's stats.
 
-        The next call is warm-started from this solution shifted by one sample.
+        The next call is warm-started from this solution shifted by one sample (primal values
+        and, for the SQP solvers, the multipliers).
         """
         x0 = np.asarray(x0, dtype=float).ravel()
-        nx, nu, N = self.nx, self.nu, self.N
+        nu, N, nz = self.nu, self.N, self._nz
+        up = np.asarray(u_prev, float).ravel()
+        z0 = np.concatenate([x0, up])
+        w0 = np.empty(self._nw)
         if self._w is None:
-            w0 = np.concatenate([np.tile(x0, N + 1), np.tile(np.asarray(u_prev, float).ravel(), N)])
-            lam = np.zeros(nx * (N + 1))
+            w0[self._ix] = np.tile(z0, N + 1)
+            w0[self._iu] = np.tile(up, N)
+            lam_g = np.zeros(nz * (N + 1))
+            lam_x = np.zeros(self._nw)
         else:
-            X = self._w[:nx * (N + 1)].reshape(N + 1, nx)
-            U = self._w[nx * (N + 1):].reshape(N, nu)
+            X = self._w[self._ix].reshape(N + 1, nz)
+            U = self._w[self._iu].reshape(N, nu)
             X = np.vstack([X[1:], X[-1:]])
-            X[0] = x0
+            X[0] = z0
             U = np.vstack([U[1:], U[-1:]])
-            w0 = np.concatenate([X.ravel(), U.ravel()])
-            lam = self._lam_g
+            w0[self._ix] = X.ravel()
+            w0[self._iu] = U.ravel()
+            lam_g, lam_x = self._lam_g, self._lam_x
+        kw: dict[str, Any] = {}
+        if self.qpsol is not None:  # the interior-point solvers are not warm-started in the duals
+            kw = {"lam_g0": lam_g, "lam_x0": lam_x}
         t0 = time.perf_counter()
-        sol = self.solver(x0=w0, lbx=self.lbw, ubx=self.ubw, lbg=0.0, ubg=0.0, lam_g0=lam,
-                          p=np.concatenate([x0, np.asarray(u_prev, float).ravel(),
-                                            np.asarray(p, float).ravel()]))
+        sol = self.solver(x0=w0, lbx=self.lbw, ubx=self.ubw, lbg=0.0, ubg=0.0,
+                          p=np.concatenate([x0, up, np.asarray(p, float).ravel()]), **kw)
         wall = time.perf_counter() - t0
         st = self.solver.stats()
         status = str(st.get("return_status", "unknown"))
+        finite = bool(np.all(np.isfinite(np.asarray(sol["x"]))))
         if self.mode == "full":
-            ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+            ok = bool(st.get("success", False)) and finite
         else:
             # one SQP step stops at its iteration limit by design: success = the QP was solved
-            ok = status in ("Maximum_Iterations_Exceeded", "Solve_Succeeded") and np.all(
-                np.isfinite(np.asarray(sol["x"])))
+            ok = status in ("Maximum_Iterations_Exceeded", "Solve_Succeeded") and finite
         stats = SolverStats(self.solver_name, status, bool(ok), int(st.get("iter_count", -1)), wall)
-        self._w = np.asarray(sol["x"]).ravel()
-        self._lam_g = np.asarray(sol["lam_g"]).ravel()
-        return self._w[nx * (N + 1):nx * (N + 1) + nu].copy(), stats
+        if finite:
+            self._w = np.asarray(sol["x"]).ravel()
+            self._lam_g = np.asarray(sol["lam_g"]).ravel()
+            self._lam_x = np.asarray(sol["lam_x"]).ravel()
+        else:
+            self.reset()
+        if self._w is None:
+            return up[:nu].copy(), stats
+        return self._w[self._iu[:nu]].copy(), stats
 
 
 @dataclass

@@ -10,7 +10,7 @@ from gearctl.errors import InputError
 from gearctl.optimal.mpc import MPC
 
 
-def _linear_mpc(mode, N=120, u_max=None):
+def _linear_mpc(mode, N=120, u_max=None, solver=None):
     import casadi as ca
 
     A = np.array([[1.0, 0.1], [-0.05, 0.98]])
@@ -26,13 +26,14 @@ def _linear_mpc(mode, N=120, u_max=None):
         return ca.bilin(ca.DM(Q), xs, xs) + ca.bilin(ca.DM(R), us, us)
 
     mpc = MPC(F, stage, 2, 1, 1, N, mode=mode, u_min=None if u_max is None else -u_max,
-              u_max=u_max)
+              u_max=u_max, solver=solver)
     return mpc, A, B, Q, R
 
 
-@pytest.mark.parametrize("mode", ["full", "rti"])
-def test_long_horizon_unconstrained_mpc_is_the_discrete_lqr(mode):
-    mpc, A, B, Q, R = _linear_mpc(mode)
+@pytest.mark.parametrize("mode, solver", [("full", None), ("rti", None), ("full", "fatrop"),
+                                          ("rti", "hpipm"), ("full", "hpipm")])
+def test_long_horizon_unconstrained_mpc_is_the_discrete_lqr(mode, solver):
+    mpc, A, B, Q, R = _linear_mpc(mode, solver=solver)
     P = sl.solve_discrete_are(A, B, Q, R)
     K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
     for x0 in ([1.0, 0.0], [0.3, -2.0]):
@@ -41,8 +42,9 @@ def test_long_horizon_unconstrained_mpc_is_the_discrete_lqr(mode):
         np.testing.assert_allclose(u0, -K @ np.array(x0), rtol=1e-6, atol=1e-9)
 
 
-def test_torque_limit_is_respected_and_active():
-    mpc, A, B, Q, R = _linear_mpc("full", N=60, u_max=0.5)
+@pytest.mark.parametrize("mode, solver", [("full", "ipopt"), ("full", "fatrop"), ("rti", "hpipm")])
+def test_torque_limit_is_respected_and_active(mode, solver):
+    mpc, A, B, Q, R = _linear_mpc(mode, N=60, u_max=0.5, solver=solver)
     P = sl.solve_discrete_are(A, B, Q, R)
     K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
     assert abs((K @ np.array([5.0, 0.0]))[0]) > 0.5
@@ -51,9 +53,13 @@ def test_torque_limit_is_respected_and_active():
     assert abs(u0[0]) == pytest.approx(0.5, abs=1e-7)  # the unconstrained LQR asks for more
 
 
-def test_bad_horizon_is_refused():
+def test_bad_horizon_and_solver_are_refused():
     with pytest.raises(InputError, match="horizon"):
         _linear_mpc("full", N=0)
+    with pytest.raises(InputError, match="one SQP step"):
+        _linear_mpc("rti", N=5, solver="fatrop")
+    with pytest.raises(InputError, match="solver"):
+        _linear_mpc("full", N=5, solver="nope")
 
 
 def test_nmpc_on_the_gear_pair_respects_the_torque_limit_and_reports_times():
