@@ -5,9 +5,9 @@
 1. Gain tuning of the gear law on the simulated window (default FE plant): IPOPT with exact
    gradients vs a grid over the same box -- simulated windows and wall time, and how many
    simulations the optimiser needed to get below the grid's best objective.
-2. NMPC of the 2-DOF pair at Ts = 0.1 ms: per-sample solve time (mean, p99) against Ts for
-   RTI with qrqp, RTI with osqp and IPOPT to convergence; the ratio p99/Ts says how far from real
-   time each is on this machine.
+2. NMPC of the 2-DOF pair in the loop (gearctl.optimal.nmpc) at Ts = 0.1 ms, N = 10: per-sample
+   solve time (mean, p99) for RTI with qrqp / osqp / hpipm and full convergence with IPOPT (the
+   robust reference), FATROP and sqpmethod+hpipm; a solver that fails is reported with its status.
 
 Timings are wall-clock on a shared machine: compare ratios, not absolute numbers.
 """
@@ -51,20 +51,44 @@ def bench_gains(quick: bool) -> dict:
     return {**s, "bench_wall_time_s": wall}
 
 
-def bench_mpc(quick: bool) -> list[dict]:
-    from gearctl.optimal.mpc import gear_nmpc, simulate_mpc
+#: (mode, solver) pairs benchmarked; IPOPT to convergence is the robust reference.
+MPC_SOLVERS = (("rti", "qrqp"), ("rti", "osqp"), ("rti", "hpipm"), ("full", "ipopt"),
+               ("full", "fatrop"), ("full", "hpipm"))
 
-    t_end = 0.002 if quick else 0.01
+
+def bench_mpc(quick: bool) -> list[dict]:
+    """NMPC in the loop (gearctl.optimal.nmpc) at steady speed after the thesis run-up, case 1.
+
+    Per-sample solve time (wall, mean and p99) with the computation time ignored, so every
+    solver sees the same trajectory; the note says at which Ts each would be real time (p99 < Ts:
+    the solve time barely depends on Ts at a fixed horizon N).
+    """
+    from gearctl.errors import SolverError
+    from gearctl.optimal.nmpc import simulate_nmpc
+    from gearctl.sim.cases import scenario
+
+    # from 3.99 s: 10 ms to settle, then the laws' steady window from 4 s (its first 10 ms)
+    t0, window = 3.99, (0.012 if quick else 0.02)
+    cfg = scenario(case=1, controller="gear", t_end=t0 + window, dt=1e-6)
     out = []
-    for mode, qp in (("rti", "qrqp"), ("rti", "osqp"), ("full", "qrqp")):
-        mpc, info = gear_nmpc(Ts=1e-4, horizon=10, mode=mode, qpsol=qp)
-        run = simulate_mpc(mpc, info, t_end=t_end, dt=2e-6, load_step=2.0, quiet=True)
-        s = run.summary()
-        print(f"NMPC {s['solver']:>16}: Ts {s['Ts_s'] * 1e3:g} ms, N 10, {s['n_samples']} samples: "
-              f"solve mean {s['solve_time_mean_s'] * 1e3:.2f} ms, p99 {s['solve_time_p99_s'] * 1e3:.2f} "
-              f"ms = {s['solve_time_p99_s'] / s['Ts_s']:.1f}x Ts; gear speed error RMS "
-              f"{s['gear_speed_error_rms_rad_per_s']:.4g} rad/s")
-        out.append(s)
+    for mode, solver in MPC_SOLVERS:
+        try:
+            res = simulate_nmpc(cfg, Ts=1e-4, horizon=10, harmonics=5, mode=mode, solver=solver,
+                                t_start=t0, quiet=True, max_failed=1.0)
+        except (SolverError, RuntimeError) as exc:
+            print(f"NMPC {mode:>4} {solver:>6}: not usable: {str(exc).splitlines()[-1][:300]}")
+            out.append({"mode": mode, "solver": solver, "error": str(exc)[-500:]})
+            continue
+        s = res.summary()
+        sts = sorted(set(res.statuses))
+        print(f"NMPC {mode:>4} {solver:>6}: Ts 0.1 ms, N 10, {s['n_samples']} samples, "
+              f"{s['n_failed_solves']} failed ({', '.join(sts)[:80]}): solve mean "
+              f"{s['solve_time_mean_s'] * 1e3:.2f} ms, p99 {s['solve_time_p99_s'] * 1e3:.2f} ms "
+              f"(CPU {s['solve_cpu_time_mean_s'] * 1e3:.2f} / {s['solve_cpu_time_p99_s'] * 1e3:.2f} ms) "
+              f"(real time from Ts ~ {s['solve_time_p99_s'] * 1e3:.1f} ms); ripple RMS "
+              f"{s['gear_speed_ripple_rms_rad_per_s']:.4g} rad/s, torque RMS "
+              f"{s['rms_input_torque_N_m']:.4g} N*m")
+        out.append({"mode": mode, "solver_kind": solver, "statuses": sts, **s})
     return out
 
 
@@ -72,16 +96,17 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small problems (smoke test)")
     ap.add_argument("--json", type=Path, default=None, help="write the numbers to this file")
+    ap.add_argument("--only", choices=("gains", "mpc"), default=None, help="one part only")
     args = ap.parse_args()
-    gains = bench_gains(args.quick)
-    mpc = bench_mpc(args.quick)
+    gains = bench_gains(args.quick) if args.only != "mpc" else {}
+    mpc = bench_mpc(args.quick) if args.only != "gains" else []
     if args.json:
         from gearctl._io import atomic_write_json
 
         atomic_write_json(args.json, {"gains": gains, "mpc": mpc})
     else:
-        sys.stdout.write(json.dumps({"gains_objective": gains["objective"],
-                                     "grid_objective": gains["objective_grid_best"]}) + "\n")
+        sys.stdout.write(json.dumps({"gains_objective": gains.get("objective"),
+                                     "grid_objective": gains.get("objective_grid_best")}) + "\n")
     return 0
 
 

@@ -83,6 +83,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--grid", type=int, default=3,
                    help="grid points per gain axis for the comparison, 0 = none (default 3)")
     g.add_argument("--max-iter", type=int, default=60, help="IPOPT iteration limit (default 60)")
+    rb = g.add_argument_group("robust tuning over a set of plants (--robust; docs/optimal.md)")
+    rb.add_argument("--robust", action="store_true",
+                    help="tune over every combination of the plant deviations below (the law's "
+                    "model stays nominal), beside the nominal optimum evaluated on the same set")
+    rb.add_argument("--robust-objective", choices=("worst", "mean"), default="worst",
+                    help="worst case (epigraph: min t s.t. J_i <= t) or mean over the plants "
+                    "(default worst)")
+    rb.add_argument("--scales", default="0.8,1,1.25", metavar="S,...",
+                    help="plant stiffness scale factors (default 0.8,1,1.25)")
+    rb.add_argument("--phases", default="0", metavar="PHI,...",
+                    help="mesh-phase errors of the law's model [rad] (default 0)")
+    rb.add_argument("--damping-ratios", default=None, metavar="Z,...",
+                    help="mesh damping ratios of plant and model [-] (default: --damping-ratio)")
+    rb.add_argument("--plant-models", default=None, metavar="M,...",
+                    help="plant stiffness models (default: --plant-model); the law keeps "
+                    "--plant-model")
     add_common_arguments(g)
     g.set_defaults(handler=run_gains)
 
@@ -139,6 +155,8 @@ def run_gains(args: argparse.Namespace) -> int:
                           "damping_ratio": args.damping_ratio}
     if args.load is not None:
         kw["load"] = float(args.load)
+    if args.robust:
+        return _run_robust(args, weights, kw)
     window = GainWindow.from_scenario(args.controller, speed=args.speed, load_step=args.load_step,
                                       t_settle=args.t_settle, t_step=args.t_step,
                                       t_end=args.t_end, dt=args.dt, **kw)
@@ -169,6 +187,64 @@ def run_gains(args: argparse.Namespace) -> int:
                       for p in res.poles)
     lines.append(f"  error poles {poles} rad/s; active constraints: "
                  f"{', '.join(res.active_constraints) or 'none'}")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return status
+
+
+def _run_robust(args: argparse.Namespace, weights: list[float], kw: dict[str, Any]) -> int:
+    from gearctl.optimal.robust import plant_set, robust_windows, tune_gains_robust
+
+    scales = _floats(args.scales, "--scales")
+    phases = _floats(args.phases, "--phases")
+    zetas: list[Any] = [None] if args.damping_ratios is None else _floats(args.damping_ratios,
+                                                                           "--damping-ratios")
+    models: list[Any] = [None] if args.plant_models is None else [
+        m.strip() for m in args.plant_models.split(",") if m.strip()]
+    try:
+        variants = plant_set(scales, phases, zetas, models)
+    except InputError as exc:
+        msg = str(exc)
+        for name, flag in (("stiffness_scale", "--scales"), ("phase", "--phases"),
+                           ("damping_ratio", "--damping-ratios"), ("model", "--plant-models")):
+            msg = msg.replace(f"'{name}'", f"'{flag}'")
+        raise InputError(msg) from None
+    # the nominal plant first (it is tuned alone for the comparison)
+    nominal = [v for v in variants if v.label() == "nominal"]
+    if not nominal:
+        from gearctl.optimal.robust import PlantVariant
+
+        nominal = [PlantVariant()]
+        variants = nominal + variants
+    else:
+        variants = nominal[:1] + [v for v in variants if v is not nominal[0]]
+    plant_model = kw.pop("plant_model")
+    windows = robust_windows(args.controller, variants, plant_model=plant_model,
+                             controller_stiffness=kw.pop("controller_stiffness"),
+                             pair=kw.pop("pair"), speed=args.speed, load_step=args.load_step,
+                             t_settle=args.t_settle, t_step=args.t_step, t_end=args.t_end,
+                             dt=args.dt, **kw)
+    res = tune_gains_robust(windows, weights, objective=args.robust_objective, margin=args.margin,
+                            box=args.box, max_iter=args.max_iter, allow_failure=True,
+                            variants=variants, quiet=args.quiet)
+    summary = res.summary()
+    status = 0 if res.stats.success else 1
+    if not res.stats.success:
+        sys.stderr.write(f"error: IPOPT reported no robust optimum: status {res.stats.status} after "
+                         f"{res.stats.iterations} iterations; the gains below are its last iterate\n")
+    if args.json:
+        print_json(summary)
+        return status
+    lines = [f"{res.law} law, robust ({res.objective_kind}) over {len(variants)} plants "
+             f"(law model: {plant_model}); IPOPT {res.stats.status}, {res.n_simulations} simulated "
+             f"windows, {res.wall_time_s:.1f} s",
+             f"  robust gains  {', '.join(f'{k:.5g}' for k in res.gains)}: {res.objective_kind} "
+             f"J = {res.objective:.5g}",
+             f"  nominal gains {', '.join(f'{k:.5g}' for k in res.gains_nominal)}: "
+             f"{res.objective_kind} J = {res.objective_nominal:.5g} (default gains "
+             f"{res.objective_reference:.5g} on every plant)",
+             "  plant                          J robust   J nominal-optimum"]
+    for v, a, b in zip(res.variants, res.per_plant, res.per_plant_nominal):
+        lines.append(f"  {v.label():<30} {a:9.5g}   {b:9.5g}")
     sys.stdout.write("\n".join(lines) + "\n")
     return status
 

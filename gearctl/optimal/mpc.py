@@ -165,7 +165,10 @@ class MPC:
             self.solver_name = "ipopt"
         elif solver == "fatrop":
             opts = {**common, "structure_detection": "auto", "equality": [True] * gv.shape[0],
-                    "fatrop.print_level": 0, "fatrop.max_iter": max_iter, "fatrop.tol": 1e-8}
+                    "fatrop.print_level": 0, "fatrop.max_iter": max_iter,
+                    # at 1e-8 FATROP stalls on the gear NMPC (return flag 2 after 21 iterations
+                    # at IPOPT's answer to 1e-8 N*m); 1e-6 converges in ~7
+                    "fatrop.tol": 1e-6}
             self.solver = ca.nlpsol("mpc_fatrop", "fatrop", nlp, opts)
             self.solver_name = "fatrop"
         else:
@@ -174,7 +177,7 @@ class MPC:
                     "print_iteration": False, "print_status": False, "error_on_fail": False,
                     "hessian_approximation": "exact"}
             if self.mode == "full":
-                opts["tol_pr"] = opts["tol_du"] = 1e-9
+                opts["tol_pr"], opts["tol_du"] = 1e-8, 1e-6
             self.solver = ca.nlpsol(f"mpc_sqp_{solver}", "sqpmethod", nlp, opts)
             self.solver_name = f"sqpmethod+{solver}" + (" (RTI)" if self.mode == "rti" else "")
         stage_len = nz + nu
@@ -197,11 +200,20 @@ class MPC:
         """Forget the warm start."""
         self._w = self._lam_g = self._lam_x = None
 
-    def solve(self, x0: Any, u_prev: Any, p: Any) -> tuple[np.ndarray, SolverStats]:
+    def translate(self, dx: Any) -> None:
+        """Add ``dx`` (nx,) to every state of the stored warm start (a change of coordinates)."""
+        if self._w is None:
+            return
+        d = np.concatenate([np.asarray(dx, dtype=float).ravel(), np.zeros(self.nu)])
+        X = self._w[self._ix].reshape(self.N + 1, self._nz) + d
+        self._w[self._ix] = X.ravel()
+
+    def solve(self, x0: Any, u_prev: Any, p: Any, *, shift: int = 1) -> tuple[np.ndarray, SolverStats]:
         """Solve at state ``x0``; return the first input and the solver's stats.
 
-        The next call is warm-started from this solution shifted by one sample (primal values
-        and, for the SQP solvers, the multipliers).
+        The call is warm-started from the previous solution shifted by ``shift`` samples (the
+        samples elapsed since it; primal values and, for the SQP solvers, the multipliers);
+        ``shift=0``: unshifted (repeated calls at the same sample = further SQP iterations).
         """
         x0 = np.asarray(x0, dtype=float).ravel()
         nu, N, nz = self.nu, self.N, self._nz
@@ -216,9 +228,11 @@ class MPC:
         else:
             X = self._w[self._ix].reshape(N + 1, nz)
             U = self._w[self._iu].reshape(N, nu)
-            X = np.vstack([X[1:], X[-1:]])
+            k = min(max(int(shift), 0), N)
+            if k:
+                X = np.vstack([X[k:], np.repeat(X[-1:], k, axis=0)])
+                U = np.vstack([U[k:], np.repeat(U[-1:], k, axis=0)])
             X[0] = z0
-            U = np.vstack([U[1:], U[-1:]])
             w0[self._ix] = X.ravel()
             w0[self._iu] = U.ravel()
             lam_g, lam_x = self._lam_g, self._lam_x

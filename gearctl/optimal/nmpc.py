@@ -22,6 +22,9 @@ reference profile and load case):
   and the controller, busy meanwhile, next measures the state at that sample; an integer d
   applies every u_k d samples later (a fixed computation delay, the controller solving at every
   sample). The NMPC's model does not know the delay (no delay compensation);
+* the RTI is initialised by :data:`RTI_INIT_ITERATIONS` SQP steps at the first state before the
+  run (not timed); solve times are wall-clock, the CPU times of the same solves are reported
+  beside them (``solve_cpu_time_*``: the machine may be shared);
 * the run starts at ``t_start`` at the static operating point on the reference (theta1 =
   theta1_ref(t_start), the speeds of the reference, the mesh deflected by the load).
 
@@ -34,6 +37,7 @@ the simulated window, ``steady_window_truncated``).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,6 +57,9 @@ WEIGHT_NAMES = ("angle", "speed", "acceleration", "torque", "rate")
 DELAYS = ("ignored", "measured")
 #: Per-stage parameters: theta2_ref, omega2_ref, alpha2_ref, T1_ff, T2.
 N_STAGE_P = 5
+#: SQP steps at the first state before an RTI run (a cold RTI's first torques are far from the
+#: optimum: one step from a constant initial guess).
+RTI_INIT_ITERATIONS = 20
 
 
 def _check_weights(weights: Any) -> np.ndarray:
@@ -397,8 +404,16 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
     P1 = 2.0 * math.pi / cfg.pair.pinion.teeth
     P2 = 2.0 * math.pi / cfg.pair.gear.teeth
 
+    base = [math.floor(float(xk[0]) / P1)]
+
     def shift(theta1: float) -> float:
-        return math.floor(theta1 / P1)
+        """The periods subtracted: re-based (warm start translated) once theta1 has moved on
+        by 64 mesh periods, so the warm start never sees a jump of the coordinates."""
+        m_new = math.floor(theta1 / P1)
+        if abs(m_new - base[0]) >= 64:
+            mpc.translate([(base[0] - m_new) * P1, (base[0] - m_new) * P2, 0.0, 0.0])
+            base[0] = m_new
+        return base[0]
 
     def params(t: float, m: float = 0.0) -> np.ndarray:
         ts = t + Ts * np.arange(N + 1)
@@ -414,17 +429,27 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
     u_last_cmd = np.array([u_act])
     pending: list[tuple[int, float]] = []  # (sample index from which it acts, torque)
     busy_until = 0
+    last_solve = 0  # the sample of the previous solve (the RTI's initial solves are at sample 0)
     ts_, xs, us, times, delays, statuses, sig = [t_start], [xk.copy()], [], [], [], [], []
     cmds: list[float] = []
+    cpu: list[float] = []
     failed = 0
     interrupted = False
+    if mode == "rti":  # initialise the RTI at the first state (not part of the run's timings)
+        m = shift(acc[1])
+        for _ in range(RTI_INIT_ITERATIONS):
+            mpc.solve(acc[1:5] - np.array([m * P1, m * P2, 0.0, 0.0]), u_last_cmd,
+                      params(t_start, m), shift=0)
     try:
         for i in progress(range(n), desc="NMPC", quiet=quiet):
             t = t_start + i * Ts
             if dly != "measured" or i >= busy_until:
                 m = shift(acc[1])
+                c0 = time.process_time()
                 ui, st = mpc.solve(acc[1:5] - np.array([m * P1, m * P2, 0.0, 0.0]), u_last_cmd,
-                                   params(t, m))
+                                   params(t, m), shift=i - last_solve)
+                last_solve = i
+                cpu.append(time.process_time() - c0)
                 if not st.success:
                     failed += 1
                     ui = u_last_cmd
@@ -458,6 +483,8 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
     tt = t_start + dt * np.arange(S.shape[1])
     res = NMPCResult(np.array(ts_), np.array(xs), np.array(us), np.array(times), np.array(delays),
                      np.array(cmds), statuses, failed, info=info, interrupted=interrupted)
+    res.info["solve_cpu_time_mean_s"] = float(np.mean(cpu)) if cpu else math.nan
+    res.info["solve_cpu_time_p99_s"] = float(np.percentile(cpu, 99)) if cpu else math.nan
     res.metrics = _metrics(cfg, tt, S, t_start, float(res.t[-1]), res.x[-1])
     if interrupted:
         raise Interrupted(f"interrupted at t = {res.t[-1]:.6g} s", partial=res)

@@ -78,3 +78,9 @@ def test_optimize_reference_unreachable_target_is_one_line_exit_2(capsys):
     status = main(["optimize", "reference", "-q", "--duration", "0.5", "--torque-limit", "10.9"])
     err = capsys.readouterr().err.strip()
     assert status == 2 and "\n" not in err and "it takes at least" in err
+
+
+def test_optimize_gains_robust_bad_set_is_one_line_exit_2(capsys):
+    assert main(["optimize", "gains", "--robust", "--scales", "0.8,-1", "-q", *SHORT]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and "--scales" in err
