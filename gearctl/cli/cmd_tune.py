@@ -55,6 +55,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "surfaces (default 60)")
     o.add_argument("--formats", default="png,svg", help="figure formats, comma separated (png,svg,pdf)")
     o.add_argument("--no-pdf", action="store_true", help="do not write report.pdf")
+    o.add_argument("--nonlinear", action="store_true",
+                   help="with --report: add 'gains from the nonlinear objective' (the pinion law's "
+                   "gains tuned by IPOPT on a 12 ms simulated window of the nonlinear loop, beside the "
+                   "ideal-polynomial recommendation; opt-in: ~10-60 s)")
     add_common_arguments(p)
     # let values such as "-5,-20" or "-3+4j,-3-4j" follow --poles/--gains without '=' (argparse
     # otherwise takes anything starting with '-' that is not a plain number for an option)
@@ -157,8 +161,13 @@ def _run(args: argparse.Namespace) -> int:
         from gearctl.design.report import write_tune_report
 
         report = write_tune_report(design, args.report, speed=args.speed, teeth=args.teeth, grid=grid,
-                                   threshold=args.threshold, pdf=not args.no_pdf, formats=formats)
+                                   threshold=args.threshold, pdf=not args.no_pdf, formats=formats,
+                                   nonlinear=args.nonlinear)
         summary["report"] = str(report.html)
+        if args.nonlinear:
+            summary["nonlinear"] = report.summary["nonlinear"]
+    elif args.nonlinear:
+        raise InputError("--nonlinear adds a section to the report: give --report DIR too")
     if args.json:
         print_json(summary)
         return 0
@@ -185,6 +194,10 @@ def _run(args: argparse.Namespace) -> int:
     w(f"recommended (zeta = 1, {100 * args.threshold:g} % settling target 0.3 s): omega_n = "
       f"{r['omega_n_rad_per_s']:g} rad/s, gains {', '.join(f'{g:g}' for g in r['gains'])} "
       f"(settling {r['settling_time_s']:.3g} s)\n")
+    if args.report and args.nonlinear:
+        for row in summary["nonlinear"]["rows"]:
+            w(f"nonlinear window: {row['label']}: Kp = {row['kp']:.5g}, Ki = {row['ki']:.5g}, "
+              f"J = {row['objective']:.5g}\n")
     if args.report:
         w(f"report: {summary['report']}\n")
     return 0

@@ -39,9 +39,57 @@ def _label(ed: ErrorDynamics) -> str:
     return "gains " + ", ".join(f"{g:.4g}" for g in ed.gains)
 
 
+#: The short simulated window of the report's "gains from the nonlinear objective" section
+#: (gearctl.optimal.GainWindow.from_scenario keywords): steady at speed 2 ms, a 10 % unknown load
+#: step at 6 ms, end at 12 ms, RK4 at 10 us, the law's stiffness as 5 Fourier harmonics.
+NONLINEAR_WINDOW = {"t_settle": 0.002, "t_step": 0.006, "t_end": 0.012, "dt": 1e-5,
+                    "controller_stiffness": "harmonics:5"}
+
+
+def nonlinear_gains(design: ErrorDynamics, recommended: ErrorDynamics, *, speed: float | None = None,
+                    window: dict[str, Any] | None = None, max_iter: int = 40,
+                    quiet: bool | None = True) -> dict[str, Any]:
+    """The pinion law's gains tuned on the nonlinear objective, beside the ideal-polynomial ones.
+
+    :func:`gearctl.optimal.tune_gains` on a simulated window of the thesis' (pinion) law on the
+    true piecewise plant (:data:`NONLINEAR_WINDOW`; J = ripple + tracking ISE + feedback torque,
+    each normalised at Kp = 40, Ki = 4, so J = 3 there); the design, the thesis' and the
+    ideal-polynomial recommendation are evaluated on the same window. Only for r = 2 designs.
+
+    Returns
+    -------
+    dict
+        ``rows`` (label, Kp, Ki, J, stable on the window), the optimiser's stats and the window.
+    """
+    from gearctl.optimal import GainWindow, tune_gains
+
+    win = GainWindow.from_scenario("pinion", speed=speed, **{**NONLINEAR_WINDOW, **(window or {})})
+    res = tune_gains(win, grid=0, max_iter=max_iter, allow_failure=True, quiet=quiet)
+    rows = []
+    cands = [("thesis (Kp = 40, Ki = 4)", (4.0, 40.0)),
+             (f"ideal-polynomial recommendation ({_label(recommended)})", (recommended.ki, recommended.kp))]
+    if design.order == 2 and design.gains not in (thesis_design().gains, recommended.gains):
+        cands.append((f"this design ({_label(design)})", (design.ki, design.kp)))
+    w = np.ones(3)
+    for label, K in cands:
+        try:
+            J = win.objective(np.asarray(K, dtype=float), w)
+        except Exception as exc:  # a design that diverges on the window
+            J = float("nan")
+            label = f"{label} [window: {type(exc).__name__}]"
+        rows.append({"label": label, "kp": float(K[1]), "ki": float(K[0]), "objective": J})
+    rows.append({"label": "nonlinear optimum (IPOPT)", "kp": float(res.gains[1]),
+                 "ki": float(res.gains[0]), "objective": float(res.objective)})
+    return {"rows": rows, "solver_status": res.stats.status, "success": res.stats.success,
+            "iterations": res.stats.iterations, "n_simulations": res.n_simulations,
+            "wall_time_s": res.stats.wall_time_s, "window": win.info,
+            "poles_rad_per_s": [[float(p.real), float(p.imag)] for p in res.poles]}
+
+
 def write_tune_report(design: ErrorDynamics, directory: str | os.PathLike, *, speed: float | None = None,
                       teeth: int = 23, grid: int = 60, threshold: float = 0.02, pdf: bool = True,
-                      formats: tuple[str, ...] = ("png", "svg")) -> TuneReport:
+                      formats: tuple[str, ...] = ("png", "svg"), nonlinear: bool = False,
+                      nonlinear_window: dict[str, Any] | None = None) -> TuneReport:
     """Write the Bode/impulse design report for ``design`` into ``directory``.
 
     Figures (PNG and SVG): the thesis' Figs. 5.8-5.11 reproduced (impulse responses over Kp and Ki
@@ -69,6 +117,11 @@ def write_tune_report(design: ErrorDynamics, directory: str | os.PathLike, *, sp
         Also write ``report.pdf``.
     formats : tuple of str
         Image formats of the figure files ("png", "svg", "pdf").
+    nonlinear : bool, optional
+        Add the section "gains from the nonlinear objective" (:func:`nonlinear_gains`: an IPOPT
+        gain tuning on a simulated window of the nonlinear loop, ~10-60 s; opt-in for that).
+    nonlinear_window : dict, optional
+        Overrides of :data:`NONLINEAR_WINDOW`.
     """
     import matplotlib
 
@@ -166,6 +219,8 @@ def write_tune_report(design: ErrorDynamics, directory: str | os.PathLike, *, sp
         "criterion": rec.criterion,
         "rationale": rec.rationale,
     }
+    if nonlinear:
+        summary["nonlinear"] = nonlinear_gains(design, recommended, speed=speed, window=nonlinear_window)
     files.append(atomic_write_json(out / "summary.json", to_jsonable(summary)))
 
     # HTML page
@@ -201,6 +256,23 @@ def write_tune_report(design: ErrorDynamics, directory: str | os.PathLike, *, sp
                              f"recommended ({_label(recommended)})"])
     page.heading("Verdict on the thesis' gains", 2)
     page.paragraph(rec.rationale)
+    if nonlinear:
+        nl = summary["nonlinear"]
+        info = nl["window"]
+        page.heading("Gains from the nonlinear objective", 2)
+        page.paragraph(
+            "The recommendation above comes from the ideal error polynomial. Here the thesis' (pinion) "
+            "law runs on a simulated window of the nonlinear loop on the true piecewise plant "
+            f"({info.get('plant_model')} stiffness; steady at speed, then an unknown load step of "
+            f"{info.get('load_step_N_m', float('nan')):g} N*m at {info.get('t_step_s', float('nan')):g} s, "
+            f"window {info.get('t_end_s', float('nan')):g} s at dt {info.get('dt_s', float('nan')):g} s, the "
+            "law's stiffness as 5 Fourier harmonics). J = ripple + tracking ISE + feedback torque, "
+            "each normalised at Kp = 40, Ki = 4 (J = 3 there); IPOPT with exact gradients through the "
+            f"window under the Hurwitz constraints: {nl['solver_status']} after {nl['iterations']} "
+            f"iterations, {nl['n_simulations']} simulated windows. An assumption: the window is short, so "
+            "the slow poles (the thesis' -0.1 1/s) are judged only on their first milliseconds.")
+        page.table([[r["label"], f"{r['kp']:.5g}", f"{r['ki']:.5g}", f"{r['objective']:.5g}"]
+                    for r in nl["rows"]], header=["gains", "Kp [1/s]", "Ki [1/s^2]", "J on the window [-]"])
     page.heading("Figures", 2)
     for name, fig, caption in figures:
         png = out / f"{name}.png"

@@ -136,7 +136,7 @@ class _Refs(HTMLParser):
 def test_cli_report_is_written_and_self_contained(tmp_path, capsys):
     out = tmp_path / "rep"
     s = _json(capsys, ["tune", "--zeta", "1", "--omega-n", "20", "--speed", "400", "--report", str(out),
-                       "--grid", "8", "--formats", "png", "--no-pdf", "--json"])
+                       "--grid", "8", "--formats", "png", "--no-pdf", "--json", "--nonlinear"])
     html = (out / "index.html").read_text(encoding="utf-8")
     assert s["report"].endswith("index.html")
     for name in ("fig5_8_impulse_effect_of_kp", "fig5_9_impulse_effect_of_ki", "bode_effect_of_kp",
@@ -152,3 +152,28 @@ def test_cli_report_is_written_and_self_contained(tmp_path, capsys):
     assert summary["thesis"]["stable"] and summary["recommended"]["zeta"] == pytest.approx(1.0)
     assert math.isclose(summary["design"]["ki"], 400.0)
     assert "Verdict" in html and "-0.1003" in html
+    # the opt-in section: the nonlinear optimum beside the ideal-polynomial recommendation
+    assert "Gains from the nonlinear objective" in html and "ideal-polynomial recommendation" in html
+    assert s["nonlinear"]["rows"][-1]["label"].startswith("nonlinear optimum")
+    assert summary["nonlinear"]["rows"][0]["objective"] == pytest.approx(3.0, rel=1e-9)
+
+
+def test_gains_from_the_nonlinear_objective_beside_the_ideal_polynomial():
+    from gearctl.report.tune_report import nonlinear_gains
+
+    design = ErrorDynamics.from_pi(60.0, 900.0)
+    nl = nonlinear_gains(design, recommend_gains(400.0, 23).design, speed=400.0,
+                         window={"t_settle": 0.001, "t_step": 0.003, "t_end": 0.006})
+    rows = {r["label"].split(" (")[0]: r for r in nl["rows"]}
+    # J is normalised at the thesis' gains: exactly the sum of the three weights there
+    assert rows["thesis"]["objective"] == pytest.approx(3.0, rel=1e-9)
+    assert {"ideal-polynomial recommendation", "this design", "nonlinear optimum"} <= set(rows)
+    assert nl["success"], nl["solver_status"]
+    opt = rows["nonlinear optimum"]["objective"]
+    assert opt <= min(r["objective"] for r in nl["rows"]) + 1e-12  # no candidate beats it
+    assert opt < 3.0
+
+
+def test_cli_nonlinear_needs_report(capsys):
+    assert main(["tune", "--kp", "40", "--ki", "4", "--nonlinear"]) == 2
+    assert "--report" in capsys.readouterr().err
