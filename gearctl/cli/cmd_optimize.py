@@ -115,8 +115,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                   f"{defaults.REFERENCE_SPEED:g})"))
     r.add_argument("--duration", type=Quantity("time", "--duration"), default=3.0,
                    help=unit_help("time", "time to reach it (default 3, the thesis' run-up)"))
-    r.add_argument("--objective", choices=("jerk", "energy"), default="jerk",
-                   help="minimise int jerk^2 or int T1^2 (default jerk)")
+    r.add_argument("--objective", choices=("jerk", "energy", "ripple", "dynamic-factor"), default="jerk",
+                   help="minimise int jerk^2 or int T1^2 (rigid body, multiple shooting), or the "
+                   "gear-speed ripple RMS / the dynamic factor of the run with --controller in the loop "
+                   "through the nonlinear plant (Nelder-Mead over simulations; default jerk)")
+    r.add_argument("--controller", choices=("baseline", "pinion", "gear"), default=defaults.CONTROLLER,
+                   help="law in the loop of the ripple / dynamic-factor objectives (default "
+                   f"{defaults.CONTROLLER})")
+    r.add_argument("--max-evaluations", type=int, default=40,
+                   help="simulations allowed for the ripple / dynamic-factor objectives (default 40)")
+    r.add_argument("--settle", type=Quantity("time", "--settle"), default=0.5,
+                   help=unit_help("time", "simulated time after the run-up (default 0.5)"))
+    r.add_argument("--dt", type=Quantity("time", "--dt"), default=1e-5,
+                   help=unit_help("time", "RK4 step of those simulations (default 1e-5)"))
     r.add_argument("--torque-limit", type=Quantity("torque", "--torque-limit"), default=None,
                    help=unit_help("torque", "|T1| limit (default none)"))
     r.add_argument("--jerk-limit", type=float, default=None,
@@ -249,6 +260,41 @@ def _run_robust(args: argparse.Namespace, weights: list[float], kw: dict[str, An
     return status
 
 
+def _run_reference_loop(args: argparse.Namespace, pair: Any) -> int:
+    from gearctl.optimal.runup_loop import optimal_runup_in_loop
+
+    n = 6 if args.intervals == 60 else args.intervals  # 6 holds the thesis ramp exactly
+    try:
+        res = optimal_runup_in_loop(args.speed, args.duration, objective=args.objective,
+                                    controller=args.controller, n_intervals=n, settle=args.settle,
+                                    dt=args.dt, torque_limit=args.torque_limit,
+                                    jerk_limit=args.jerk_limit, max_evaluations=args.max_evaluations,
+                                    pair=pair, load=args.load, quiet=args.quiet)
+    except InputError as exc:
+        msg = str(exc)
+        for name, flag in (("max_evaluations", "--max-evaluations"), ("n_intervals", "--intervals"),
+                           ("torque_limit", "--torque-limit"), ("jerk_limit", "--jerk-limit"),
+                           ("duration", "--duration"), ("settle", "--settle"), ("dt", "--dt")):
+            msg = msg.replace(f"'{name}'", f"'{flag}'")
+        raise InputError(msg) from None
+    summary = res.summary()
+    if args.out:
+        summary["csv"] = str(res.to_csv(args.out))
+    if args.json:
+        print_json(summary)
+        return 0
+    lines = [f"run-up with the {args.controller} law in the loop: 0 -> {args.speed:g} rad/s in "
+             f"{args.duration:g} s, {n} intervals, {args.objective} over the run",
+             f"  optimised {res.objective:.6g}  vs thesis-shaped ramp {res.objective_thesis:.6g} "
+             f"({100 * summary['improvement_relative']:+.2f} %), {res.n_simulations} simulations, "
+             f"Nelder-Mead {res.stats.status}",
+             "  nodes alpha [rad/s^2]: " + ", ".join(f"{a:.4g}" for a in res.nodes_alpha)]
+    if args.out:
+        lines.append(f"  written to {summary['csv']} (t_s, alpha_rad_per_s2; gearctl simulate --profile)")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
 def run_reference(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -262,6 +308,8 @@ def run_reference(args: argparse.Namespace) -> int:
     if args.jerk_limit is not None and not args.jerk_limit > 0:
         raise InputError(f"--jerk-limit must be > 0 rad/s^3 (got {args.jerk_limit!r})")
     pair = pair_from_args(args)
+    if args.objective in ("ripple", "dynamic-factor"):
+        return _run_reference_loop(args, pair)
     res = optimal_runup(args.speed, args.duration, n_intervals=args.intervals,
                         objective=args.objective, torque_limit=args.torque_limit,
                         jerk_limit=args.jerk_limit, pair=pair, load=args.load)
