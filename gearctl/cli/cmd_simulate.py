@@ -131,6 +131,9 @@ def add_nmpc_arguments(p: argparse.ArgumentParser) -> None:
                    help="NMPC computation time: ignored (acts at the sample), measured (the solve "
                    "time rounded up to samples, the controller busy meanwhile) or a fixed number of "
                    "samples (default ignored)")
+    g.add_argument("--no-delay-compensation", dest="nmpc_compensate", action="store_false",
+                   help="with a computation delay: solve from the measured state instead of the state "
+                   "the NMPC's model predicts at the sample its torque acts")
     g.add_argument("--t-start", type=Quantity("time", "--t-start"), default=None,
                    help=unit_help("time", "NMPC: start on the reference at this time, from the static "
                                   "operating point (default 0)"))
@@ -182,7 +185,7 @@ def _run_nmpc(args: argparse.Namespace) -> int:
                             harmonics=args.harmonics, mode=args.nmpc_mode, solver=args.solver,
                             torque_limit=torque_limit, weights=weights, delay=args.nmpc_delay,
                             t_start=0.0 if args.t_start is None else args.t_start,
-                            quiet=args.quiet)
+                            compensate=args.nmpc_compensate, quiet=args.quiet)
     except InputError as exc:
         msg = str(exc)
         for name, flag in {**_FLAGS, **flags}.items():
@@ -209,7 +212,7 @@ def _run_nmpc(args: argparse.Namespace) -> int:
     sys.stdout.write("\n".join([
         f"NMPC ({s['solver']}), Ts {s['Ts_s'] * 1e6:g} us, horizon {s['horizon']}, "
         f"{s['harmonics']} harmonics, |T1| <= {s['torque_limit_N_m']:g} N*m, computation delay "
-        f"{s['delay']}; t = {s['t_start_s']:g} .. {s['t_reached_s']:g} s, case {args.load_case}, "
+        f"{s['delay']}{' (compensated)' if s['delay_compensation'] else ''}; t = {s['t_start_s']:g} .. {s['t_reached_s']:g} s, case {args.load_case}, "
         f"{args.plant_model} plant",
         f"  solves {s['n_solves']} ({s['n_failed_solves']} failed), solve time mean / p99 "
         f"{s['solve_time_mean_s'] * 1e3:.3g} / {s['solve_time_p99_s'] * 1e3:.3g} ms "

@@ -21,7 +21,9 @@ reference profile and load case):
   ``delay='measured'`` applies it ``d_k = ceil(solve time / Ts)`` samples later (at least one),
   and the controller, busy meanwhile, next measures the state at that sample; an integer d
   applies every u_k d samples later (a fixed computation delay, the controller solving at every
-  sample). The NMPC's model does not know the delay (no delay compensation);
+  sample). With a delay the NMPC solves, by default, from the state its own model predicts at
+  the sample its torque will act (the torques already committed applied through the model:
+  delay compensation; ``compensate=False`` solves from the measured state);
 * the RTI is initialised by :data:`RTI_INIT_ITERATIONS` SQP steps at the first state before the
   run (not timed); solve times are wall-clock, the CPU times of the same solves are reported
   beside them (``solve_cpu_time_*``: the machine may be shared);
@@ -182,6 +184,7 @@ def build_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int 
 
     mpc = MPC(F, stage, 4, 1, N_STAGE_P * (N + 1), N, u_min=-torque_limit, u_max=torque_limit,
               mode=mode, solver=solver, p_step=p_step, terminal=terminal, max_iter=max_iter)
+    mpc.model_step = F  # (x, u, stage parameters) -> x one sample later: the delay compensation
     info = {"Ts_s": Ts, "horizon": N, "harmonics": nh, "substeps": m, "mode": mode,
             "solver": mpc.solver_name, "torque_limit_N_m": torque_limit,
             "weights": dict(zip(WEIGHT_NAMES, w.tolist())), "ratio": ratio, "J_eq_kg_m2": J_eq,
@@ -338,7 +341,7 @@ def _metrics(cfg: Any, t: np.ndarray, S: np.ndarray, t_start: float, t_end: floa
 def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int = 5,
                   substeps: int = 2, mode: str = "rti", solver: str | None = None,
                   torque_limit: float = 60.0, weights: Any = None, delay: Any = "ignored",
-                  t_start: float = 0.0, max_failed: float = 0.1,
+                  t_start: float = 0.0, max_failed: float = 0.1, compensate: bool = True,
                   quiet: bool | None = None) -> NMPCResult:
     """Run the NMPC of ``cfg``'s pair in the loop from ``t_start`` to ``cfg.t_end`` (module docstring).
 
@@ -352,6 +355,10 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
         How the computation time enters (module docstring).
     t_start : float
         Start time on the scenario's reference [s], 0 <= t_start < t_end.
+    compensate : bool
+        With a delay: solve from the state the model predicts at the sample the torque will act
+        (the committed torques applied through the NMPC's own model; 'measured' predicts with the
+        previous solve's delay). False: solve from the measured state (no compensation).
     max_failed : float
         Fraction of failed solves above which the run is a :class:`SolverError` (a failed solve
         keeps the previous torque and is counted).
@@ -384,6 +391,7 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
                            mode=mode, solver=solver, torque_limit=torque_limit, weights=weights,
                            t_start=t_start)
     info["delay"] = dly
+    info["delay_compensation"] = bool(compensate) and dly not in ("ignored", 0)
     info["t_start_s"] = t_start
     info["load_knowledge"] = cfg.load_knowledge
     info["plant_model"] = cfg.plant_model
@@ -429,6 +437,19 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
     u_last_cmd = np.array([u_act])
     pending: list[tuple[int, float]] = []  # (sample index from which it acts, torque)
     busy_until = 0
+    d_last = 1  # the measured delay's first guess [samples]
+
+    def predict(x: np.ndarray, i: int, d: int, u_now: float) -> np.ndarray:
+        """The model's state d samples on, under the torques already committed (compensation)."""
+        T2 = float(cfg.load.evaluate(t_start + i * Ts)) if cfg.load_knowledge == "known" else nominal
+        ps = np.array([0.0, 0.0, 0.0, 0.0, T2])
+        u = u_now
+        for j in range(i, i + d):
+            for k, v in pending:
+                if k <= j:
+                    u = v
+            x = np.asarray(mpc.model_step(x, u, ps)).ravel()
+        return x
     last_solve = 0  # the sample of the previous solve (the RTI's initial solves are at sample 0)
     ts_, xs, us, times, delays, statuses, sig = [t_start], [xk.copy()], [], [], [], [], []
     cmds: list[float] = []
@@ -444,11 +465,15 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
         for i in progress(range(n), desc="NMPC", quiet=quiet):
             t = t_start + i * Ts
             if dly != "measured" or i >= busy_until:
-                m = shift(acc[1])
+                # the sample the torque will act at (measured: the previous solve's delay)
+                d_plan = 0 if (dly == "ignored" or not compensate) else (
+                    dly if isinstance(dly, int) else d_last)
+                x_solve = predict(acc[1:5].copy(), i, d_plan, float(u_act)) if d_plan else acc[1:5]
+                m = shift(float(x_solve[0]))
                 c0 = time.process_time()
-                ui, st = mpc.solve(acc[1:5] - np.array([m * P1, m * P2, 0.0, 0.0]), u_last_cmd,
-                                   params(t, m), shift=i - last_solve)
-                last_solve = i
+                ui, st = mpc.solve(x_solve - np.array([m * P1, m * P2, 0.0, 0.0]), u_last_cmd,
+                                   params(t + d_plan * Ts, m), shift=i + d_plan - last_solve)
+                last_solve = i + d_plan
                 cpu.append(time.process_time() - c0)
                 if not st.success:
                     failed += 1
@@ -460,6 +485,7 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
                 d = (dly if isinstance(dly, int) else
                      0 if dly == "ignored" else max(1, math.ceil(st.wall_time_s / Ts - 1e-12)))
                 delays.append(d)
+                d_last = d
                 pending.append((i + d, float(np.asarray(ui).ravel()[0])))
                 cmds.append(pending[-1][1])
                 u_last_cmd = np.asarray(ui, dtype=float).ravel()

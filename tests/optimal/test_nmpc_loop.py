@@ -37,6 +37,15 @@ def test_fixed_delay_shifts_the_torque_by_whole_samples_and_the_limit_holds(cfg)
         assert np.isfinite(s[key]), key
 
 
+def test_delay_compensation_keeps_a_two_sample_delay_tracking(cfg):
+    res = simulate_nmpc(cfg, Ts=1e-4, horizon=6, harmonics=3, delay=2, t_start=T0, quiet=True)
+    s = res.summary()
+    assert s["delay_compensation"] and s["n_failed_solves"] == 0
+    assert abs(s["gear_tracking_error_steady_mean_rad"]) <= 0.05
+    assert abs(s["gear_speed_error_steady_mean_rad_per_s"]) <= 0.1
+    assert s["peak_input_torque_N_m"] < 0.5 * 60.0  # far from the limit: no saturation
+
+
 def test_measured_delay_keeps_the_controller_busy_for_its_solve_time(cfg):
     res = simulate_nmpc(cfg, Ts=1e-4, horizon=6, harmonics=3, delay="measured", t_start=T0,
                         quiet=True)
