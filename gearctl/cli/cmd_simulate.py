@@ -131,6 +131,9 @@ def add_nmpc_arguments(p: argparse.ArgumentParser) -> None:
                    help="NMPC computation time: ignored (acts at the sample), measured (the solve "
                    "time rounded up to samples, the controller busy meanwhile) or a fixed number of "
                    "samples (default ignored)")
+    g.add_argument("--jit", dest="nmpc_jit", action="store_true",
+                   help="JIT-compile the NMPC's solver functions with gcc (~2x faster solves after "
+                   "minutes of compilation)")
     g.add_argument("--no-delay-compensation", dest="nmpc_compensate", action="store_false",
                    help="with a computation delay: solve from the measured state instead of the state "
                    "the NMPC's model predicts at the sample its torque acts")
@@ -185,7 +188,8 @@ def _run_nmpc(args: argparse.Namespace) -> int:
                             harmonics=args.harmonics, mode=args.nmpc_mode, solver=args.solver,
                             torque_limit=torque_limit, weights=weights, delay=args.nmpc_delay,
                             t_start=0.0 if args.t_start is None else args.t_start,
-                            compensate=args.nmpc_compensate, quiet=args.quiet)
+                            compensate=args.nmpc_compensate, jit=args.nmpc_jit,
+                            quiet=args.quiet)
     except InputError as exc:
         msg = str(exc)
         for name, flag in {**_FLAGS, **flags}.items():
@@ -212,12 +216,14 @@ def _run_nmpc(args: argparse.Namespace) -> int:
     sys.stdout.write("\n".join([
         f"NMPC ({s['solver']}), Ts {s['Ts_s'] * 1e6:g} us, horizon {s['horizon']}, "
         f"{s['harmonics']} harmonics, |T1| <= {s['torque_limit_N_m']:g} N*m, computation delay "
-        f"{s['delay']}{' (compensated)' if s['delay_compensation'] else ''}; t = {s['t_start_s']:g} .. {s['t_reached_s']:g} s, case {args.load_case}, "
+        f"{s['delay']}{' (compensated)' if s['delay_compensation'] else ''}; t = "
+        f"{s['t_start_s']:g} .. {s['t_reached_s']:g} s, case {args.load_case}, "
         f"{args.plant_model} plant",
         f"  solves {s['n_solves']} ({s['n_failed_solves']} failed), solve time mean / p99 "
         f"{s['solve_time_mean_s'] * 1e3:.3g} / {s['solve_time_p99_s'] * 1e3:.3g} ms "
         f"({'real time' if s['real_time_at_this_Ts'] else 'NOT real time'} at this Ts), delay "
-        f"mean {s['delay_samples_mean']:.3g} samples",
+        f"mean {s['delay_samples_mean']:.3g} samples; CPU per solve mean / p99 "
+        f"{s['solve_cpu_time_mean_s'] * 1e3:.3g} / {s['solve_cpu_time_p99_s'] * 1e3:.3g} ms",
         f"  gear speed ripple p2p/RMS {s['gear_speed_ripple_p2p_rad_per_s']:.4g} / "
         f"{s['gear_speed_ripple_rms_rad_per_s']:.4g} rad/s (window from "
         f"{s['steady_window_start_s']:g} s{', truncated' if s['steady_window_truncated'] else ''})",

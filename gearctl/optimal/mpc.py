@@ -110,12 +110,16 @@ class MPC:
         ``terminal(x_N, p_N)`` terminal cost.
     max_iter : int
         Iteration limit of the 'full' mode.
+    jit : bool
+        JIT-compile the NLP's functions with gcc -O2 (CasADi's 'shell' compiler): ~2x less CPU
+        per RTI solve here, after a compilation of minutes (not cached).
     """
 
     def __init__(self, F: Any, stage: Callable[..., Any], nx: int, nu: int, n_p: int, N: int, *,
                  u_min: Any = None, u_max: Any = None, mode: str = "rti", solver: str | None = None,
                  qpsol: str | None = None, p_step: Callable[[Any, int], Any] | None = None,
-                 terminal: Callable[..., Any] | None = None, max_iter: int = 200):
+                 terminal: Callable[..., Any] | None = None, max_iter: int = 200,
+                 jit: bool = False):
         import casadi as ca
 
         self.N = check_int("horizon", N, 1, 10_000)
@@ -157,7 +161,16 @@ class MPC:
         self._nw = wv.shape[0]
         gv = ca.vertcat(*g)
         nlp = {"x": wv, "f": J, "g": gv, "p": ca.vertcat(x0, up, p)}
-        common = {"expand": True, "print_time": False}
+        common: dict[str, Any] = {"expand": True, "print_time": False}
+        if jit:
+            import shutil
+
+            from gearctl.errors import MissingDependencyError
+
+            if shutil.which("gcc") is None:
+                raise MissingDependencyError("'jit' needs a C compiler (gcc) on the PATH")
+            common.update({"jit": True, "compiler": "shell",
+                           "jit_options": {"compiler": "gcc", "flags": ["-O2"], "verbose": False}})
         if solver == "ipopt":
             opts = {**common, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
                     "ipopt.max_iter": max_iter}

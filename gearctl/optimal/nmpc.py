@@ -89,7 +89,8 @@ def _delay(delay: Any) -> str | int:
 def build_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int = 5,
                substeps: int = 2, mode: str = "rti", solver: str | None = None,
                torque_limit: float = 60.0, weights: Any = None,
-               max_iter: int = 100, t_start: float = 0.0) -> tuple[MPC, dict[str, Any]]:
+               max_iter: int = 100, t_start: float = 0.0,
+               jit: bool = False) -> tuple[MPC, dict[str, Any]]:
     """The NMPC of ``cfg``'s pair (module docstring) and what the loop needs.
 
     Parameters
@@ -110,6 +111,8 @@ def build_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int 
         |T1| <= torque_limit [N*m].
     weights : 5 floats >= 0, optional
         :data:`DEFAULT_WEIGHTS` order.
+    jit : bool
+        JIT-compile the solver's functions (:class:`~gearctl.optimal.mpc.MPC`).
     t_start : float
         Start of the run [s] (the torque limit is checked against the reference from here to
         ``cfg.t_end``).
@@ -183,12 +186,13 @@ def build_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int 
         return p[N_STAGE_P * i:N_STAGE_P * (i + 1)]
 
     mpc = MPC(F, stage, 4, 1, N_STAGE_P * (N + 1), N, u_min=-torque_limit, u_max=torque_limit,
-              mode=mode, solver=solver, p_step=p_step, terminal=terminal, max_iter=max_iter)
+              mode=mode, solver=solver, p_step=p_step, terminal=terminal, max_iter=max_iter,
+              jit=jit)
     mpc.model_step = F  # (x, u, stage parameters) -> x one sample later: the delay compensation
     info = {"Ts_s": Ts, "horizon": N, "harmonics": nh, "substeps": m, "mode": mode,
             "solver": mpc.solver_name, "torque_limit_N_m": torque_limit,
             "weights": dict(zip(WEIGHT_NAMES, w.tolist())), "ratio": ratio, "J_eq_kg_m2": J_eq,
-            "torque_needed_N_m": need}
+            "torque_needed_N_m": need, "jit": bool(jit)}
     return mpc, info
 
 
@@ -342,7 +346,7 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
                   substeps: int = 2, mode: str = "rti", solver: str | None = None,
                   torque_limit: float = 60.0, weights: Any = None, delay: Any = "ignored",
                   t_start: float = 0.0, max_failed: float = 0.1, compensate: bool = True,
-                  quiet: bool | None = None) -> NMPCResult:
+                  jit: bool = False, quiet: bool | None = None) -> NMPCResult:
     """Run the NMPC of ``cfg``'s pair in the loop from ``t_start`` to ``cfg.t_end`` (module docstring).
 
     Parameters
@@ -389,7 +393,7 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
     dly = _delay(delay)
     mpc, info = build_nmpc(cfg, Ts=Ts, horizon=horizon, harmonics=harmonics, substeps=substeps,
                            mode=mode, solver=solver, torque_limit=torque_limit, weights=weights,
-                           t_start=t_start)
+                           t_start=t_start, jit=jit)
     info["delay"] = dly
     info["delay_compensation"] = bool(compensate) and dly not in ("ignored", 0)
     info["t_start_s"] = t_start

@@ -111,3 +111,32 @@ def test_simulate_nmpc_bad_input_is_one_line_exit_2(capsys, flags, words):
 def test_t_start_is_refused_for_a_law(capsys):
     assert main(["simulate", "--controller", "gear", "--t-start", "1s", "--t-end", "0.01", "-q"]) == 2
     assert "--t-start" in capsys.readouterr().err
+
+
+def test_ctrl_c_keeps_the_computed_samples(monkeypatch, capsys):
+    from gearctl.errors import Interrupted
+    from gearctl.optimal import mpc as mpc_mod
+    from gearctl.optimal.nmpc import RTI_INIT_ITERATIONS
+
+    real = mpc_mod.MPC.solve
+    calls = {"n": 0}
+
+    def solve(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] > RTI_INIT_ITERATIONS + 4:  # four samples, then Ctrl-C
+            raise KeyboardInterrupt
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(mpc_mod.MPC, "solve", solve)
+    args = ["simulate", "--controller", "nmpc", "--sample-time", "100us", "--t-start", "4s",
+            "--t-end", "4.002s", "--dt", "2us", "--horizon", "4", "--harmonics", "2", "-q"]
+    assert main(args) == 130
+    err = capsys.readouterr().err
+    assert "interrupted at t = 4.0004 s after 4 samples" in err
+    partial = json.loads(err[err.index("{"):err.rindex("}") + 1])
+    assert partial["interrupted"] is True and partial["n_samples"] == 4
+    calls["n"] = 0
+    cfg = scenario(case=1, controller="gear", t_end=T1, dt=2e-6)
+    with pytest.raises(Interrupted) as info:
+        simulate_nmpc(cfg, Ts=1e-4, horizon=4, harmonics=2, t_start=T0, quiet=True)
+    assert info.value.partial.u.size == 4 and info.value.partial.interrupted
