@@ -164,8 +164,8 @@ def _run_nmpc(args: argparse.Namespace) -> int:
                         args.torque_rate_limit), ("--speed-filter", args.speed_filter_bandwidth),
                         ("--delay", args.drive_delay or None)):
         if value is not None:
-            raise InputError(f"{flag} is not available with --controller nmpc (use "
-                             "--computation-delay for the NMPC's delay)")
+            raise InputError(f"{flag} is not available with --controller nmpc (it measures the "
+                             "exact state; its delay is --computation-delay)")
     weights = None
     if args.nmpc_weights is not None:
         try:

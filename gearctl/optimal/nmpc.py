@@ -55,6 +55,9 @@ __all__ = ["DEFAULT_WEIGHTS", "DELAYS", "NMPCResult", "build_nmpc", "simulate_nm
 #: [(rad/s^2)^-2], torque above the feed-forward [1/(N*m)^2], torque rate [1/(N*m)^2].
 DEFAULT_WEIGHTS = (1.0e4, 1.0, 1.0e-6, 1.0e-3, 1.0e-6)
 WEIGHT_NAMES = ("angle", "speed", "acceleration", "torque", "rate")
+#: The weights' JSON keys, with their units.
+WEIGHT_KEYS = ("angle_per_rad2", "speed_s2_per_rad2", "acceleration_s4_per_rad2",
+               "torque_per_N2m2", "rate_per_N2m2")
 #: How the computation time enters the simulation.
 DELAYS = ("ignored", "measured")
 #: Per-stage parameters: theta2_ref, omega2_ref, alpha2_ref, T1_ff, T2.
@@ -126,11 +129,9 @@ def build_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int 
     """
     import casadi as ca
 
-    from gearctl.models import pair2dof
-
-    if cfg.plant != "2dof":
-        raise ModelNotApplicable(f"the NMPC is built on the 2-DOF model only (got plant "
-                                 f"{cfg.plant!r}); the 6-DOF NMPC is not built")
+    if cfg.plant not in ("2dof", "6dof"):
+        raise ModelNotApplicable(f"the NMPC is built on the 2-DOF or 6-DOF model (got plant "
+                                 f"{cfg.plant!r})")
     if cfg.load_knowledge not in ("known", "nominal"):
         raise ModelNotApplicable(f"the NMPC uses the load 'known' or 'nominal' (got "
                                  f"{cfg.load_knowledge!r}: no disturbance observer for the NMPC)")
@@ -154,10 +155,11 @@ def build_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int 
         raise InputError(f"'torque_limit' = {torque_limit:g} N*m is infeasible: the reference needs "
                          f"{need:.4g} N*m (rigid-body inertia torque + load/ratio) between t_start and t_end")
     curve = _curve(pair, cfg.plant_model)
-    system = pair2dof(pair, curve.fourier(max(nh, 1)) if nh else float(curve.mean),
-                      damping_ratio=cfg.damping_ratio, output="gear")
+    system = _builder(cfg.plant)(pair, curve.fourier(max(nh, 1)) if nh else float(curve.mean),
+                                 damping_ratio=cfg.damping_ratio, output="gear")
+    nx, fq = int(system.n), int(system.f)
     pv = np.asarray(system.param_values, dtype=float)
-    x = ca.SX.sym("x", 4)
+    x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", 1)
     T2 = ca.SX.sym("T2")
     pp = ca.SX(ca.DM(pv))
@@ -175,41 +177,47 @@ def build_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int 
     F = ca.Function("F", [x, u, ps], [ca.substitute(xk, T2, ps[4])])
 
     def stage(xs: Any, us: Any, u_prev: Any, pi: Any) -> Any:
-        a2 = f(xs, us, pi[4])[3]
-        return (w[0] * (xs[1] - pi[0]) ** 2 + w[1] * (xs[3] - pi[1]) ** 2 + w[2] * (a2 - pi[2]) ** 2
+        a2 = f(xs, us, pi[4])[fq + 1]
+        return (w[0] * (xs[1] - pi[0]) ** 2 + w[1] * (xs[fq + 1] - pi[1]) ** 2 + w[2] * (a2 - pi[2]) ** 2
                 + w[3] * (us - pi[3]) ** 2 + w[4] * (us - u_prev) ** 2)
 
     def terminal(xs: Any, pi: Any) -> Any:
-        return w[0] * (xs[1] - pi[0]) ** 2 + w[1] * (xs[3] - pi[1]) ** 2
+        return w[0] * (xs[1] - pi[0]) ** 2 + w[1] * (xs[fq + 1] - pi[1]) ** 2
 
     def p_step(p: Any, i: int) -> Any:
         return p[N_STAGE_P * i:N_STAGE_P * (i + 1)]
 
-    mpc = MPC(F, stage, 4, 1, N_STAGE_P * (N + 1), N, u_min=-torque_limit, u_max=torque_limit,
+    mpc = MPC(F, stage, nx, 1, N_STAGE_P * (N + 1), N, u_min=-torque_limit, u_max=torque_limit,
               mode=mode, solver=solver, p_step=p_step, terminal=terminal, max_iter=max_iter,
               jit=jit)
     mpc.model_step = F  # (x, u, stage parameters) -> x one sample later: the delay compensation
     info = {"Ts_s": Ts, "horizon": N, "harmonics": nh, "substeps": m, "mode": mode,
             "solver": mpc.solver_name, "torque_limit_N_m": torque_limit,
-            "weights": dict(zip(WEIGHT_NAMES, w.tolist())), "ratio": ratio, "J_eq_kg_m2": J_eq,
-            "torque_needed_N_m": need, "jit": bool(jit)}
+            "weights": dict(zip(WEIGHT_KEYS, w.tolist())), "ratio": ratio, "J_eq_kg_m2": J_eq,
+            "torque_needed_N_m": need, "jit": bool(jit), "model": cfg.plant, "n_states": nx}
     return mpc, info
+
+
+def _builder(plant: str) -> Any:
+    from gearctl.models import pair2dof, pair6dof
+
+    return pair2dof if plant == "2dof" else pair6dof
 
 
 def _plant_hold(cfg: Any, dt: float, n_sub: int) -> tuple[Any, Any, Any]:
     """(hold Function over one sample, plant system, mesh-force Function) of the true plant."""
     import casadi as ca
 
-    from gearctl.models import pair2dof
     from gearctl.sim.cases import plant_stiffness_model
     from gearctl.sim.integrate import RIPPLE_CUTOFF_HZ, RIPPLE_ZETA
 
     look = plant_stiffness_model(_curve(cfg.pair, cfg.plant_model))
-    system = pair2dof(cfg.pair, look, damping_ratio=cfg.damping_ratio, output="pinion")
+    system = _builder(cfg.plant)(cfg.pair, look, damping_ratio=cfg.damping_ratio, output="pinion")
+    n, fq = int(system.n), int(system.f)
     pv = np.asarray(system.param_values, dtype=float)
     ratio = float(cfg.pair.gear_ratio)
     t = ca.SX.sym("t")
-    xa = ca.SX.sym("xa", 6)
+    xa = ca.SX.sym("xa", n + 2)
     u = ca.SX.sym("u")
     wc = 2.0 * math.pi * RIPPLE_CUTOFF_HZ
     mf = system.metadata["mesh_force"]
@@ -217,13 +225,13 @@ def _plant_hold(cfg: Any, dt: float, n_sub: int) -> tuple[Any, Any, Any]:
     def rhs(tt: Any, z: Any) -> tuple[Any, Any]:
         pp = ca.SX(ca.DM(pv))
         pp[0] = cfg.load.casadi(tt)
-        xd = system.dynamics(z[:4], u, pp)
-        e = z[3] - cfg.profile.casadi(tt, order=1) / ratio
-        r = e - z[4] - 2.0 * RIPPLE_ZETA * z[5]
+        xd = system.dynamics(z[:n], u, pp)
+        e = z[fq + 1] - cfg.profile.casadi(tt, order=1) / ratio
+        r = e - z[n] - 2.0 * RIPPLE_ZETA * z[n + 1]
         te = z[1] - z[0] / ratio
         eg = z[1] - cfg.profile.casadi(tt, order=0) / ratio
-        sig = ca.vertcat(e, r, te, eg, u, mf(z[:4], pp), z[2])
-        return ca.vertcat(xd, wc * z[5], wc * r), sig
+        sig = ca.vertcat(e, r, te, eg, u, mf(z[:n], pp), z[fq])
+        return ca.vertcat(xd, wc * z[n + 1], wc * r), sig
 
     k1, sig = rhs(t, xa)
     k2, _ = rhs(t + dt / 2, xa + dt / 2 * k1)
@@ -233,7 +241,7 @@ def _plant_hold(cfg: Any, dt: float, n_sub: int) -> tuple[Any, Any, Any]:
     nxt = ca.vertcat(t + dt, xa + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
     step = ca.Function("nmpc_plant_step", [acc, u], [nxt, sig])
     ma = step.mapaccum("nmpc_plant_hold", n_sub)
-    a0 = ca.SX.sym("a0", 7)
+    a0 = ca.SX.sym("a0", n + 3)
     uu = ca.SX.sym("uu")
     A, S = ma(a0, ca.repmat(uu, 1, n_sub))
     hold = ca.Function("nmpc_hold", [a0, uu], [A[:, -1], S])
@@ -310,7 +318,7 @@ class NMPCResult:
 
 
 def _metrics(cfg: Any, t: np.ndarray, S: np.ndarray, t_start: float, t_end: float,
-             x_last: np.ndarray) -> dict[str, float]:
+             x_last: np.ndarray, fq: int = 2) -> dict[str, float]:
     """Full-rate metrics from the per-step signals S (7, n) at the step start times t (n,)."""
     e, r, te, eg, T1, Fm, _ = S
     steady_start = float(cfg.profile.end_of_motion_change) + float(cfg.settling)
@@ -323,8 +331,8 @@ def _metrics(cfg: Any, t: np.ndarray, S: np.ndarray, t_start: float, t_end: floa
         return float(np.sqrt(np.mean(v**2)))
 
     return {
-        "final_pinion_speed_rad_per_s": float(x_last[2]),
-        "final_gear_speed_rad_per_s": float(x_last[3]),
+        "final_pinion_speed_rad_per_s": float(x_last[fq]),
+        "final_gear_speed_rad_per_s": float(x_last[fq + 1]),
         "te_steady_mean_rad": float(np.mean(te[m])), "te_steady_rms_rad": rms(te[m]),
         "te_steady_p2p_rad": float(np.ptp(te[m])),
         "gear_speed_ripple_p2p_rad_per_s": float(np.ptp(r[m])),
@@ -407,7 +415,8 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
     w1 = float(cfg.profile.evaluate(t_start, order=1))
     xk = operating_point(system, pinion_speed=w1, load_torque=T2_0, theta1=th1)[0]
     if cfg.initial == "unloaded" and t_start == 0.0:
-        xk = np.array([th1, th1 / ratio, w1, w1 / ratio])
+        xk = np.zeros(system.n)
+        xk[0], xk[1], xk[system.f], xk[system.f + 1] = th1, th1 / ratio, w1, w1 / ratio
     nominal = float(cfg.load.nominal)
 
     # the NMPC sees the angles shifted by whole mesh periods (pinion 2 pi/z1, gear 2 pi/z2): the
@@ -423,7 +432,7 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
         by 64 mesh periods, so the warm start never sees a jump of the coordinates."""
         m_new = math.floor(theta1 / P1)
         if abs(m_new - base[0]) >= 64:
-            mpc.translate([(base[0] - m_new) * P1, (base[0] - m_new) * P2, 0.0, 0.0])
+            mpc.translate(offset(base[0] - m_new))
             base[0] = m_new
         return base[0]
 
@@ -437,6 +446,14 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
         return P.ravel()
 
     acc = np.concatenate([[t_start], xk, [0.0, 0.0]])
+    nx, fq = int(system.n), int(system.f)
+
+    def offset(m: float) -> np.ndarray:
+        """Whole mesh periods on the two shaft angles (the state's first two entries)."""
+        d = np.zeros(nx)
+        d[0], d[1] = m * P1, m * P2
+        return d
+
     u_act = float(T2_0 / ratio + J_eq * cfg.profile.evaluate(t_start, order=2))
     u_last_cmd = np.array([u_act])
     pending: list[tuple[int, float]] = []  # (sample index from which it acts, torque)
@@ -463,7 +480,7 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
     if mode == "rti":  # initialise the RTI at the first state (not part of the run's timings)
         m = shift(acc[1])
         for _ in range(RTI_INIT_ITERATIONS):
-            mpc.solve(acc[1:5] - np.array([m * P1, m * P2, 0.0, 0.0]), u_last_cmd,
+            mpc.solve(acc[1:1 + nx] - offset(m), u_last_cmd,
                       params(t_start, m), shift=0)
     try:
         for i in progress(range(n), desc="NMPC", quiet=quiet):
@@ -472,10 +489,10 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
                 # the sample the torque will act at (measured: the previous solve's delay)
                 d_plan = 0 if (dly == "ignored" or not compensate) else (
                     dly if isinstance(dly, int) else d_last)
-                x_solve = predict(acc[1:5].copy(), i, d_plan, float(u_act)) if d_plan else acc[1:5]
+                x_solve = predict(acc[1:1 + nx].copy(), i, d_plan, float(u_act)) if d_plan else acc[1:1 + nx]
                 m = shift(float(x_solve[0]))
                 c0 = time.process_time()
-                ui, st = mpc.solve(x_solve - np.array([m * P1, m * P2, 0.0, 0.0]), u_last_cmd,
+                ui, st = mpc.solve(x_solve - offset(m), u_last_cmd,
                                    params(t + d_plan * Ts, m), shift=i + d_plan - last_solve)
                 last_solve = i + d_plan
                 cpu.append(time.process_time() - c0)
@@ -502,7 +519,7 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
             sig.append(np.asarray(S))
             us.append(u_act)
             ts_.append(t + Ts)
-            xs.append(acc[1:5].copy())
+            xs.append(acc[1:1 + nx].copy())
             if not np.all(np.isfinite(acc)):
                 raise SolverError(f"the plant state became non-finite at t = {t + Ts:.6g} s")
     except KeyboardInterrupt:
@@ -515,7 +532,7 @@ def simulate_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: i
                      np.array(cmds), statuses, failed, info=info, interrupted=interrupted)
     res.info["solve_cpu_time_mean_s"] = float(np.mean(cpu)) if cpu else math.nan
     res.info["solve_cpu_time_p99_s"] = float(np.percentile(cpu, 99)) if cpu else math.nan
-    res.metrics = _metrics(cfg, tt, S, t_start, float(res.t[-1]), res.x[-1])
+    res.metrics = _metrics(cfg, tt, S, t_start, float(res.t[-1]), res.x[-1], fq)
     if interrupted:
         raise Interrupted(f"interrupted at t = {res.t[-1]:.6g} s", partial=res)
     if failed > max_failed * max(len(times), 1):

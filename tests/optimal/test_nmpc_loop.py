@@ -140,3 +140,13 @@ def test_ctrl_c_keeps_the_computed_samples(monkeypatch, capsys):
     with pytest.raises(Interrupted) as info:
         simulate_nmpc(cfg, Ts=1e-4, horizon=4, harmonics=2, t_start=T0, quiet=True)
     assert info.value.partial.u.size == 4 and info.value.partial.interrupted
+
+
+def test_six_dof_nmpc_measures_all_twelve_states_and_tracks():
+    cfg6 = scenario(case=1, controller="gear", plant="6dof", controller_dof="6dof", t_end=4.001,
+                    dt=2e-6)
+    res = simulate_nmpc(cfg6, Ts=1e-4, horizon=4, harmonics=2, t_start=T0, quiet=True)
+    s = res.summary()
+    assert res.x.shape == (11, 12) and s["model"] == "6dof" and s["n_failed_solves"] == 0
+    assert abs(s["gear_tracking_error_steady_mean_rad"]) <= 0.05
+    assert abs(s["final_gear_speed_rad_per_s"] - 400.0 * 23 / 46) < 0.5
