@@ -2,7 +2,10 @@
 
 ``gearctl optimize gains``: the gains of a law that minimise a weighted objective of ripple,
 tracking ISE and feedback torque, measured on a simulated window of the nonlinear closed loop
-(IPOPT with exact gradients through the folded RK4 steps), beside a grid search over the same box.
+(IPOPT with exact gradients through the folded RK4 steps), beside a grid search over the same box;
+``--robust``: over a set of plants (worst case or mean), beside the nominal optimum.
+``gearctl optimize reference``: the run-up reference (rigid-body jerk/energy, or ripple/dynamic
+factor with a law in the loop).
 """
 
 from __future__ import annotations
@@ -36,9 +39,10 @@ def _floats(text: str, flag: str) -> list[float]:
 def register(subparsers: argparse._SubParsersAction) -> None:
     from gearctl import defaults
 
-    p = subparsers.add_parser("optimize", help="optimal control: gains tuned on the nonlinear "
-                              "simulation", description="Optimal control with CasADi "
-                              "(docs/optimal.md).")
+    p = subparsers.add_parser("optimize", help="optimal control: gains (nominal or robust) tuned on "
+                              "the nonlinear simulation, optimal run-up references",
+                              description="Optimal control with CasADi (docs/optimal.md). The "
+                              "NMPC is 'gearctl simulate --controller nmpc'.")
     sub = p.add_subparsers(dest="optimize_command", metavar="WHAT")
     g = sub.add_parser(
         "gains", help="gains minimising ripple + tracking ISE + feedback torque on a simulated window",
