@@ -85,7 +85,8 @@ def bench_mpc(quick: bool) -> list[dict]:
               f"{s['n_failed_solves']} failed ({', '.join(sts)[:80]}): solve mean "
               f"{s['solve_time_mean_s'] * 1e3:.2f} ms, p99 {s['solve_time_p99_s'] * 1e3:.2f} ms "
               f"(CPU {s['solve_cpu_time_mean_s'] * 1e3:.2f} / {s['solve_cpu_time_p99_s'] * 1e3:.2f} ms) "
-              f"(real time from Ts ~ {s['solve_time_p99_s'] * 1e3:.1f} ms); ripple RMS "
+              f"(real time on an idle core from Ts ~ {s['solve_cpu_time_p99_s'] * 1e3:.1f} ms, the CPU "
+              f"p99); ripple RMS "
               f"{s['gear_speed_ripple_rms_rad_per_s']:.4g} rad/s, torque RMS "
               f"{s['rms_input_torque_N_m']:.4g} N*m")
         out.append({"mode": mode, "solver_kind": solver, "statuses": sts, **s})
