@@ -2,7 +2,10 @@
 
 ``gearctl optimize gains``: the gains of a law that minimise a weighted objective of ripple,
 tracking ISE and feedback torque, measured on a simulated window of the nonlinear closed loop
-(IPOPT with exact gradients through the folded RK4 steps), beside a grid search over the same box.
+(IPOPT with exact gradients through the folded RK4 steps), beside a grid search over the same box;
+``--robust``: over a set of plants (worst case or mean), beside the nominal optimum.
+``gearctl optimize reference``: the run-up reference (rigid-body jerk/energy, or ripple/dynamic
+factor with a law in the loop).
 """
 
 from __future__ import annotations
@@ -36,9 +39,10 @@ def _floats(text: str, flag: str) -> list[float]:
 def register(subparsers: argparse._SubParsersAction) -> None:
     from gearctl import defaults
 
-    p = subparsers.add_parser("optimize", help="optimal control: gains tuned on the nonlinear "
-                              "simulation", description="Optimal control with CasADi "
-                              "(docs/optimal.md).")
+    p = subparsers.add_parser("optimize", help="optimal control: gains (nominal or robust) tuned on "
+                              "the nonlinear simulation, optimal run-up references",
+                              description="Optimal control with CasADi (docs/optimal.md). The "
+                              "NMPC is 'gearctl simulate --controller nmpc'.")
     sub = p.add_subparsers(dest="optimize_command", metavar="WHAT")
     g = sub.add_parser(
         "gains", help="gains minimising ripple + tracking ISE + feedback torque on a simulated window",
@@ -83,6 +87,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--grid", type=int, default=3,
                    help="grid points per gain axis for the comparison, 0 = none (default 3)")
     g.add_argument("--max-iter", type=int, default=60, help="IPOPT iteration limit (default 60)")
+    rb = g.add_argument_group("robust tuning over a set of plants (--robust; docs/optimal.md)")
+    rb.add_argument("--robust", action="store_true",
+                    help="tune over every combination of the plant deviations below (the law's "
+                    "model stays nominal), beside the nominal optimum evaluated on the same set")
+    rb.add_argument("--robust-objective", choices=("worst", "mean"), default="worst",
+                    help="worst case (epigraph: min t s.t. J_i <= t) or mean over the plants "
+                    "(default worst)")
+    rb.add_argument("--scales", default="0.8,1,1.25", metavar="S,...",
+                    help="plant stiffness scale factors (default 0.8,1,1.25)")
+    rb.add_argument("--phases", default="0", metavar="PHI,...",
+                    help="mesh-phase errors of the law's model [rad] (default 0)")
+    rb.add_argument("--damping-ratios", default=None, metavar="Z,...",
+                    help="mesh damping ratios of plant and model [-] (default: --damping-ratio)")
+    rb.add_argument("--plant-models", default=None, metavar="M,...",
+                    help="plant stiffness models (default: --plant-model); the law keeps "
+                    "--plant-model")
     add_common_arguments(g)
     g.set_defaults(handler=run_gains)
 
@@ -99,8 +119,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                   f"{defaults.REFERENCE_SPEED:g})"))
     r.add_argument("--duration", type=Quantity("time", "--duration"), default=3.0,
                    help=unit_help("time", "time to reach it (default 3, the thesis' run-up)"))
-    r.add_argument("--objective", choices=("jerk", "energy"), default="jerk",
-                   help="minimise int jerk^2 or int T1^2 (default jerk)")
+    r.add_argument("--objective", choices=("jerk", "energy", "ripple", "dynamic-factor"), default="jerk",
+                   help="minimise int jerk^2 or int T1^2 (rigid body, multiple shooting), or the "
+                   "gear-speed ripple RMS / the dynamic factor of the run with --controller in the loop "
+                   "through the nonlinear plant (Nelder-Mead over simulations; default jerk)")
+    r.add_argument("--controller", choices=("baseline", "pinion", "gear"), default=defaults.CONTROLLER,
+                   help="law in the loop of the ripple / dynamic-factor objectives (default "
+                   f"{defaults.CONTROLLER})")
+    r.add_argument("--max-evaluations", type=int, default=40,
+                   help="simulations allowed for the ripple / dynamic-factor objectives (default 40)")
+    r.add_argument("--settle", type=Quantity("time", "--settle"), default=0.5,
+                   help=unit_help("time", "simulated time after the run-up (default 0.5)"))
+    r.add_argument("--dt", type=Quantity("time", "--dt"), default=1e-5,
+                   help=unit_help("time", "RK4 step of those simulations (default 1e-5)"))
     r.add_argument("--torque-limit", type=Quantity("torque", "--torque-limit"), default=None,
                    help=unit_help("torque", "|T1| limit (default none)"))
     r.add_argument("--jerk-limit", type=float, default=None,
@@ -139,6 +170,8 @@ def run_gains(args: argparse.Namespace) -> int:
                           "damping_ratio": args.damping_ratio}
     if args.load is not None:
         kw["load"] = float(args.load)
+    if args.robust:
+        return _run_robust(args, weights, kw)
     window = GainWindow.from_scenario(args.controller, speed=args.speed, load_step=args.load_step,
                                       t_settle=args.t_settle, t_step=args.t_step,
                                       t_end=args.t_end, dt=args.dt, **kw)
@@ -173,6 +206,99 @@ def run_gains(args: argparse.Namespace) -> int:
     return status
 
 
+def _run_robust(args: argparse.Namespace, weights: list[float], kw: dict[str, Any]) -> int:
+    from gearctl.optimal.robust import plant_set, robust_windows, tune_gains_robust
+
+    scales = _floats(args.scales, "--scales")
+    phases = _floats(args.phases, "--phases")
+    zetas: list[Any] = [None] if args.damping_ratios is None else _floats(args.damping_ratios,
+                                                                           "--damping-ratios")
+    models: list[Any] = [None] if args.plant_models is None else [
+        m.strip() for m in args.plant_models.split(",") if m.strip()]
+    try:
+        variants = plant_set(scales, phases, zetas, models)
+    except InputError as exc:
+        msg = str(exc)
+        for name, flag in (("stiffness_scale", "--scales"), ("phase", "--phases"),
+                           ("damping_ratio", "--damping-ratios"), ("model", "--plant-models")):
+            msg = msg.replace(f"'{name}'", f"'{flag}'")
+        raise InputError(msg) from None
+    # the nominal plant first (it is tuned alone for the comparison)
+    nominal = [v for v in variants if v.label() == "nominal"]
+    if not nominal:
+        from gearctl.optimal.robust import PlantVariant
+
+        nominal = [PlantVariant()]
+        variants = nominal + variants
+    else:
+        variants = nominal[:1] + [v for v in variants if v is not nominal[0]]
+    plant_model = kw.pop("plant_model")
+    windows = robust_windows(args.controller, variants, plant_model=plant_model,
+                             controller_stiffness=kw.pop("controller_stiffness"),
+                             pair=kw.pop("pair"), speed=args.speed, load_step=args.load_step,
+                             t_settle=args.t_settle, t_step=args.t_step, t_end=args.t_end,
+                             dt=args.dt, **kw)
+    res = tune_gains_robust(windows, weights, objective=args.robust_objective, margin=args.margin,
+                            box=args.box, max_iter=args.max_iter, allow_failure=True,
+                            variants=variants, quiet=args.quiet)
+    summary = res.summary()
+    status = 0 if res.stats.success else 1
+    if not res.stats.success:
+        sys.stderr.write(f"error: IPOPT reported no robust optimum: status {res.stats.status} after "
+                         f"{res.stats.iterations} iterations; the gains below are its last iterate\n")
+    if args.json:
+        print_json(summary)
+        return status
+    lines = [f"{res.law} law, robust ({res.objective_kind}) over {len(variants)} plants "
+             f"(law model: {plant_model}); IPOPT {res.stats.status}, {res.n_simulations} simulated "
+             f"windows, {res.wall_time_s:.1f} s",
+             f"  robust gains  {', '.join(f'{k:.5g}' for k in res.gains)}: {res.objective_kind} "
+             f"J = {res.objective:.5g}",
+             f"  nominal gains {', '.join(f'{k:.5g}' for k in res.gains_nominal)}: "
+             f"{res.objective_kind} J = {res.objective_nominal:.5g} (default gains "
+             f"{res.objective_reference:.5g} on every plant)",
+             "  plant                          J robust   J nominal-optimum"]
+    for v, a, b in zip(res.variants, res.per_plant, res.per_plant_nominal):
+        lines.append(f"  {v.label():<30} {a:9.5g}   {b:9.5g}")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return status
+
+
+def _run_reference_loop(args: argparse.Namespace, pair: Any) -> int:
+    from gearctl.optimal.runup_loop import optimal_runup_in_loop
+
+    n = 6 if args.intervals == 60 else args.intervals  # 6 holds the thesis ramp exactly
+    try:
+        res = optimal_runup_in_loop(args.speed, args.duration, objective=args.objective,
+                                    controller=args.controller, n_intervals=n, settle=args.settle,
+                                    dt=args.dt, torque_limit=args.torque_limit,
+                                    jerk_limit=args.jerk_limit, max_evaluations=args.max_evaluations,
+                                    pair=pair, load=args.load, quiet=args.quiet)
+    except InputError as exc:
+        msg = str(exc)
+        for name, flag in (("max_evaluations", "--max-evaluations"), ("n_intervals", "--intervals"),
+                           ("torque_limit", "--torque-limit"), ("jerk_limit", "--jerk-limit"),
+                           ("duration", "--duration"), ("settle", "--settle"), ("dt", "--dt")):
+            msg = msg.replace(f"'{name}'", f"'{flag}'")
+        raise InputError(msg) from None
+    summary = res.summary()
+    if args.out:
+        summary["csv"] = str(res.to_csv(args.out))
+    if args.json:
+        print_json(summary)
+        return 0
+    lines = [f"run-up with the {args.controller} law in the loop: 0 -> {args.speed:g} rad/s in "
+             f"{args.duration:g} s, {n} intervals, {args.objective} over the run",
+             f"  optimised {res.objective:.6g}  vs thesis-shaped ramp {res.objective_thesis:.6g} "
+             f"({100 * summary['improvement_relative']:+.2f} %), {res.n_simulations} simulations, "
+             f"Nelder-Mead {res.stats.status}",
+             "  nodes alpha [rad/s^2]: " + ", ".join(f"{a:.4g}" for a in res.nodes_alpha)]
+    if args.out:
+        lines.append(f"  written to {summary['csv']} (t_s, alpha_rad_per_s2; gearctl simulate --profile)")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
 def run_reference(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -186,6 +312,8 @@ def run_reference(args: argparse.Namespace) -> int:
     if args.jerk_limit is not None and not args.jerk_limit > 0:
         raise InputError(f"--jerk-limit must be > 0 rad/s^3 (got {args.jerk_limit!r})")
     pair = pair_from_args(args)
+    if args.objective in ("ripple", "dynamic-factor"):
+        return _run_reference_loop(args, pair)
     res = optimal_runup(args.speed, args.duration, n_intervals=args.intervals,
                         objective=args.objective, torque_limit=args.torque_limit,
                         jerk_limit=args.jerk_limit, pair=pair, load=args.load)
