@@ -17,8 +17,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "model x mesh damping ratio x controller stiffness mismatch) -> one self-contained HTML report "
         "(report.html), summary.json and the data in --out DIR. CONFIG is a TOML file or a shipped "
         "example (case1, case2, case3, table-4.2, drive); without it the built-in pair runs with the "
-        "thesis' settings; a [drive] table adds the digital-drive stage. Ctrl-C keeps what finished, "
-        "writes the report of it and exits 130.")
+        "thesis' settings; a [drive] table adds the digital-drive stage. A gear-train file ([train] "
+        "table, e.g. two_stage) runs the train pipeline instead: geometry and stiffness per mesh, "
+        "normal form per shaft, cases 1-3 for every train law, the verdict over damping ratio x "
+        "controller stiffness scale (docs/trains.md). Ctrl-C keeps what finished, writes the "
+        "report of it and exits 130.")
     p.add_argument("config", nargs="?", help="TOML configuration (default: built-in pair)")
     p.add_argument("--out", default="gearctl-out", help="output directory (default gearctl-out)")
     p.add_argument("--quick", action="store_true",
@@ -49,10 +52,40 @@ def _stages(only: str | None) -> tuple[str, ...] | None:
     return tuple(names)
 
 
+def run_train(args: argparse.Namespace) -> int:
+    """``gearctl run TRAIN.toml``: the train pipeline (gearctl.run.train) into --out."""
+    from gearctl.errors import InputError
+    from gearctl.run.train import check_source, run_train_pipeline
+
+    for flag, given in (("--config-template", args.config_template), ("--only", args.only)):
+        if given:
+            raise InputError(f"'{flag}' applies to a pair configuration, not to the train file "
+                             f"{args.config!r}")
+    if not str(args.out).strip():
+        raise InputError("'--out' must name a directory (got an empty string)")
+    check_source(args.config)  # an invalid train is a user error: exit 2 before anything is written
+    out = Path(args.out)
+    try:
+        summary = run_train_pipeline(args.config, out, quick=args.quick)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"interrupted: {out / 'report.html'} and summary.json hold what "
+                         "finished\n")
+        return 130
+    if args.json:
+        print_json(summary)
+    else:
+        print(summary.get("headline", ""))
+        print(f"report written to {out / 'report.html'}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from gearctl.config import config_template, load_config
     from gearctl.errors import InputError
+    from gearctl.run.train import is_train_file
 
+    if is_train_file(args.config):
+        return run_train(args)
     cfg = load_config(args.config)
     if args.config_template:
         sys.stdout.write(config_template(cfg) + "\n")

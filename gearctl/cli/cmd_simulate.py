@@ -99,6 +99,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from gearctl.drive.cli import add_drive_arguments
 
     add_drive_arguments(p)
+    p.add_argument("--train", type=Path, default=None, metavar="FILE",
+                   help="simulate a gear train ([train] TOML file or a shipped example: two_stage, "
+                   "three_stage) instead of a pair; --controller then names a train law: "
+                   "baseline, input-shaft (pinion), an intermediate body, output-shaft (gear); "
+                   "pair-only options are refused (docs/trains.md)")
+    from gearctl.cli.cmd_train import extend_simulate_parser  # trains: law names, defaults
+
+    extend_simulate_parser(p)
     p.set_defaults(handler=run)
 
 
@@ -110,6 +118,11 @@ _FLAGS = {"t_end": "--t-end", "dt": "--dt", "rtol": "--rtol", "output_rate": "--
 
 
 def run(args: argparse.Namespace) -> int:
+    from gearctl.cli.cmd_train import train_dispatch  # --train FILE (a gear train)
+
+    code = train_dispatch(args)
+    if code is not None:
+        return code
     from gearctl.errors import InputError
 
     try:

@@ -164,3 +164,143 @@ def _eigs(summary: dict) -> str:
                                           summary["eigenvalues_imag_rad_per_s"], strict=True)]
     return ", ".join(f"{z.real:.6g}{z.imag:+.6g}j" if z.imag else f"{z.real:.6g}"
                      for z in vals) or "(none)"
+
+
+# ============================================================ gearctl simulate --train FILE
+#: Options of ``gearctl simulate`` that also apply with ``--train`` (the others are the pair's).
+TRAIN_SIMULATE_OPTIONS = ("train", "load_case", "controller", "controller_stiffness",
+                          "load_knowledge", "damping_ratio", "integrator", "dt", "rtol", "t_end",
+                          "output_rate", "kp", "ki", "seed", "out", "json", "quiet", "handler",
+                          "command", "verbose", "no_progress", "_simulate_defaults")
+
+
+#: TrainScenario names -> the simulate flags (error messages name the flags).
+_TRAIN_FLAGS = {"t_end": "--t-end", "dt": "--dt", "rtol": "--rtol", "output_rate": "--output-rate",
+                "damping_ratio": "--damping-ratio", "kp": "--kp", "ki": "--ki",
+                "method": "--integrator", "load_knowledge": "--load-knowledge", "seed": "--seed",
+                "stiffness_scale": "--controller-stiffness scale", "case": "--case"}
+
+
+class _LawChoices(tuple):
+    """The pair's law names (listed in --help), which also accept the train laws by name: the
+    aliases of :data:`gearctl.run.train_loop.LAW_ALIASES` do not need this, but
+    ``input-shaft``, ``output-shaft`` and body names do; :func:`train_dispatch` refuses them
+    without ``--train``."""
+
+    def __contains__(self, item: object) -> bool:
+        return isinstance(item, str) and bool(item)
+
+
+def extend_simulate_parser(p: argparse.ArgumentParser) -> None:
+    """Let ``gearctl simulate --controller`` take train law names and remember the defaults (so
+    that :func:`train_dispatch` can tell which pair-only options were given)."""
+    for action in p._actions:
+        if "--controller" in action.option_strings and action.choices is not None:
+            action.choices = _LawChoices((*action.choices, "input-shaft", "output-shaft"))
+    p.set_defaults(_simulate_defaults={a.dest: a.default for a in p._actions
+                                       if a.dest not in ("help",)})
+
+
+def _option_name(p_defaults: dict, dest: str) -> str:
+    return "--" + dest.replace("_", "-") if dest != "load_case" else "--case"
+
+
+def train_dispatch(args: argparse.Namespace) -> int | None:
+    """Run ``gearctl simulate --train FILE`` (None when ``--train`` is not given).
+
+    Without ``--train`` a train law name in ``--controller`` is a one-line error; with it, every
+    pair-only option that differs from its default is one.
+    """
+    from gearctl.errors import InputError
+    from gearctl.registry import LAWS
+
+    train_file = getattr(args, "train", None)
+    if train_file is None:
+        if args.controller not in LAWS.names():
+            raise InputError(f"'--controller' = {args.controller!r} is not a pair law "
+                             f"({', '.join(LAWS.names())}); train laws (input-shaft, "
+                             f"output-shaft, a body name) need --train FILE")
+        return None
+    defaults = getattr(args, "_simulate_defaults", {})
+    given = [d for d, v in vars(args).items()
+             if d not in TRAIN_SIMULATE_OPTIONS and d in defaults and v != defaults[d]]
+    if given:
+        flags = ", ".join(_option_name(defaults, d) for d in sorted(given))
+        raise InputError(f"{flags}: pair option(s), not valid with --train (the train file "
+                         f"gives the gears; valid with --train: --case, --controller, "
+                         f"--controller-stiffness scale:F, --load-knowledge known|nominal, "
+                         f"--damping-ratio, --integrator, --dt, --rtol, --t-end, --output-rate, "
+                         f"--kp, --ki, --seed, --out, --json)")
+    try:
+        return _simulate_train(args, defaults)
+    except InputError as exc:
+        msg = str(exc)
+        for name, flag in _TRAIN_FLAGS.items():
+            msg = msg.replace(f"'{name}'", f"'{flag}'")
+        raise InputError(msg) from None
+
+
+def _stiffness_scale(spec: str) -> float:
+    from gearctl.errors import InputError
+    from gearctl.sim.controllers import parse_stiffness_spec
+
+    sp = parse_stiffness_spec(spec)
+    if sp.harmonics is not None or sp.phase != 0.0:
+        raise InputError(f"'--controller-stiffness' = {spec!r}: with --train only 'full' or "
+                         f"'scale:F' (the controller's mesh stiffness = F x the plant's)")
+    return sp.scale
+
+
+def _simulate_train(args: argparse.Namespace, defaults: dict) -> int:
+    import math
+    import sys
+
+    from gearctl._io import atomic_write_json, to_jsonable
+    from gearctl.models.train_config import load_train
+    from gearctl.run.train_loop import TrainScenario, simulate_train_case
+
+    train = load_train(str(args.train))
+    zeta = None if args.damping_ratio == defaults.get("damping_ratio") else args.damping_ratio
+    dt = None if args.dt == defaults.get("dt") else args.dt
+    sc = TrainScenario(train, args.controller, case=args.load_case,
+                       load_knowledge=args.load_knowledge, damping_ratio=zeta,
+                       stiffness_scale=_stiffness_scale(args.controller_stiffness),
+                       kp=args.kp, ki=args.ki, t_end=args.t_end, dt=dt,
+                       output_rate=args.output_rate, seed=args.seed, method=args.integrator,
+                       rtol=args.rtol, settling=1.0)
+    m = simulate_train_case(sc)
+    summary = {"train": train.name, "controller": sc.law, "case": sc.case,
+               "load_knowledge": sc.load_knowledge, "damping_ratio": zeta,
+               "stiffness_scale": sc.stiffness_scale, "t_end_s": sc.t_end, **m,
+               "notes": ["gear_* keys are the output shaft's (load body), pinion_* the motor "
+                         "body's; te_* the overall TE theta_out - theta_motor / i [rad]; "
+                         "mesh force and dynamic factor of the last stage; te_per_stage from "
+                         "the stored samples",
+                         "steady window from the end of the run-up (3 s) + 1 s; a horizon that "
+                         "ends before it gives the second half of the run"]}
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(args.out / "summary.json", to_jsonable(summary))
+    if args.json:
+        print_json(summary)
+        return 0
+    step = (f"RK4 dt {m['dt_s']:g} s (fastest mode {m['fastest_mode_1_per_s']:.4g} 1/s)"
+            if sc.method == "rk4" else f"adaptive, rtol {sc.rtol:g}")
+    lines = [f"train {train.name!r}, {sc.law} law (relative degree {m['relative_degree']}), "
+             f"case {sc.case}, load {sc.load_knowledge}; {m['steps']:,} steps, {step}",
+             f"  output-shaft ripple p2p/RMS {m['gear_speed_ripple_p2p_rad_per_s']:.4g} / "
+             f"{m['gear_speed_ripple_rms_rad_per_s']:.4g} rad/s (100 Hz high-pass, steady "
+             f"window from {m['steady_start_s']:g} s)",
+             f"  output tracking mean        {m['gear_tracking_error_steady_mean_rad']:.4g} rad, "
+             f"speed {m['gear_speed_error_steady_mean_rad_per_s']:.4g} rad/s -> "
+             f"{'tracks' if m['tracks'] else 'does NOT track'}",
+             f"  motor torque peak / RMS     {m['peak_input_torque_N_m']:.4g} / "
+             f"{m['rms_input_torque_N_m']:.4g} N*m",
+             "  TE p2p per stage            " + ", ".join(
+                 f"{k} {v['te_steady_p2p_rad']:.4g} rad" for k, v in m["te_per_stage"].items())]
+    if not math.isfinite(m["gear_speed_ripple_p2p_rad_per_s"]):
+        lines.append("  (no steady window: a longer --t-end)")
+    if args.out is not None:
+        lines.append(f"  written to {args.out}")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0

@@ -76,15 +76,40 @@ def _pair_value(where: str, key: str, value: Any) -> tuple[Any, Any]:
     return value, value
 
 
+def _check_helix(where: str, value: Any) -> None:
+    """A stage's ``helix_angle``: one value, or signed [driver, driven] (right hand > 0, ISO 21771).
+
+    The two gears of an external helical mesh have equal helix angles of opposite hands; a pair
+    of the same hand or of different angles is refused naming the stage. Helical stages are not
+    simulated in trains yet, so any non-zero angle is refused after that check.
+    """
+    import math as _m
+
+    b1, b2 = (parse_quantity(v, "angle", f"{where}: helix_angle", default_unit="deg")
+              for v in _pair_value(where, "helix_angle", value))
+    if isinstance(value, (list, tuple)) and (b1 or b2):
+        if b1 * b2 > 0:
+            raise InputError(f"{where}: helix hands do not match -- both gears are "
+                             f"{'right' if b1 > 0 else 'left'}-handed ({_m.degrees(b1):g} deg, "
+                             f"{_m.degrees(b2):g} deg); an external helical mesh needs opposite "
+                             f"hands (helix_angle = [b, -b])")
+        if not _m.isclose(abs(b1), abs(b2), rel_tol=1e-9, abs_tol=1e-12):
+            raise InputError(f"{where}: mismatched helix angles {_m.degrees(abs(b1)):g} deg "
+                             f"(driver) and {_m.degrees(abs(b2)):g} deg (driven) -- the gears of "
+                             f"one parallel-axis mesh need one helix angle")
+    if b1 or b2:
+        raise InputError(f"{where}: helical stages are not supported in trains yet (helix_angle "
+                         f"must be 0)")
+
+
 def _stage_pair(where: str, st: Mapping[str, Any]) -> Any:
     from gearctl.geometry import GearPair, SpurGear
 
     for key in ("module", "teeth", "face_width"):
         if key not in st:
             raise InputError(f"{where}: missing '{key}'")
-    if "helix_angle" in st and parse_quantity(st["helix_angle"], "angle", f"{where}: helix_angle"):
-        raise InputError(f"{where}: helical stages are not supported in trains yet (helix_angle "
-                         f"must be 0)")
+    if "helix_angle" in st:
+        _check_helix(where, st["helix_angle"])
     m1, m2 = (parse_quantity(v, "length", f"{where}: module") for v in
               _pair_value(where, "module", st["module"]))
     if not math.isclose(m1, m2, rel_tol=1e-9):

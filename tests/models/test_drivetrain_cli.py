@@ -71,15 +71,16 @@ def test_train_simulate_json(capsys):
     assert main(["train", "simulate", "two_stage", "--pole", "-3", "--t-end", "1ms"]) == 2
 
 
-@pytest.mark.parametrize("given, suggested", [("two_stage", "two_stage"),
-                                              ("copy.toml", "copy.toml")])
-def test_run_refuses_a_train_file_with_a_pointed_line(tmp_path, monkeypatch, capsys, given,
-                                                      suggested):
-    # `gearctl run` takes a pair config; a [train] file gets one line naming the train commands
+@pytest.mark.parametrize("given", ["two_stage", "copy.toml"])
+def test_pair_config_loader_refuses_a_train_file_with_a_pointed_line(tmp_path, monkeypatch,
+                                                                     given):
+    # `gearctl run` sends a [train] file to the train pipeline (tests/models/test_train_pipeline.py);
+    # the pair configuration loader itself still refuses it in one line naming the train commands
+    from gearctl.config import load_config
+    from gearctl.errors import InputError
+
     monkeypatch.chdir(tmp_path)
     (tmp_path / "copy.toml").write_text((EXAMPLES / "two_stage.toml").read_text())
-    assert main(["run", given]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1
-    assert err.startswith("error: ") and "is a gear-train file" in err
-    assert f"gearctl train show|derive|simulate {suggested}`" in err
+    with pytest.raises(InputError) as exc:
+        load_config(given)
+    assert "\n" not in str(exc.value) and "is a gear-train file" in str(exc.value)

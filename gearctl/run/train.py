@@ -1,0 +1,363 @@
+"""``gearctl run`` on a train file: geometry, stiffness, normal forms, cases, verdict, report.
+
+The pair's pipeline (:mod:`gearctl.run.pipeline`) for a :class:`~gearctl.models.drivetrain.Drivetrain`
+read from a ``[train]`` TOML file. Stages:
+
+``geometry``
+    Every stage's teeth, module, ratio, centre distance, contact ratio and mesh period.
+``stiffness``
+    Every mesh's stiffness curve (its own model, period and phase): mean, min, max [N/m].
+``normal_form``
+    The normal form of every body as the output (``gearctl.models.drivetrain.derive_train``):
+    relative degree, alpha and beta at 400 rad/s and the train's load, and the internal
+    dynamics' eigenvalues at the mean stiffness.
+``cases``
+    Load cases 1-3 (scaled to the train's load, :func:`gearctl.run.train_loop.scaled_case_load`)
+    for every law, the controller at the nominal load, mesh damping ratio the train's,
+    controller stiffness scale 1, on the verdict's compressed horizon.
+``verdict``
+    Case 1 for every law over mesh damping ratio :data:`DAMPING_RATIOS` x controller stiffness
+    scale :data:`STIFFNESS_SCALES` (the pair's matrix, :mod:`gearctl.run.verdict`, without the
+    plant-model axis: each mesh's model is the file's), ranking in every condition only the
+    laws that track (:func:`gearctl.run.results.tracks`). Horizon as the pair's verdict: the
+    run-up :data:`gearctl.run.verdict.SPEEDUP` times faster, :data:`SETTLING_S` of settling and a
+    :data:`STEADY_S` steady window. Integrator: the compiled adaptive Dormand-Prince 5(4) at
+    :data:`VERDICT_RTOL`, not RK4 at a stable step. Measured on ``two_stage`` (zeta 0.07, scale 1):
+    RK4 at the step its fastest mode allows (|lambda| = 2.2e5 1/s, the -k/c internal mode; 5 us)
+    gives the output-shaft law a ripple of 0.362 rad/s, then 0.170, 0.087, 0.052, 0.033 at 2.5,
+    1.25, 0.625, 0.3125 us -- first-order error from every stiffness jump exciting that 5 us
+    mode -- while the adaptive integrator gives 0.01148 (rtol 1e-5) and 0.01137 (1e-6); the
+    baseline is 0.0716 (RK4 5 us), 0.0712 (2.5 us), 0.0709 (adaptive). A stable RK4 step would
+    have ranked the output-shaft law behind the baseline by the step's error alone.
+``step_check``
+    The winner and the runner-up of the nominal condition again at a tolerance ten times
+    tighter: the verdict's ripple must not be an artefact of the integrator.
+
+The cells run in parallel (:func:`gearctl._pool.run_tasks`) and are cached
+(:class:`gearctl._cache.ResultCache`, namespace ``run-train``); Ctrl-C keeps the finished cells,
+writes the report of what finished and re-raises. ``quick`` runs a reduced matrix (the train's
+damping ratio, scale 1) and only case 1 on a 1.25 s horizon: a layout check, not a result.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from gearctl._io import atomic_write_json, to_jsonable
+from gearctl._progress import say
+from gearctl.errors import DivergenceError, GearctlError, InputError
+from gearctl.models.drivetrain import Drivetrain, derive_train
+from gearctl.run.verdict import SPEEDUP
+
+__all__ = ["DAMPING_RATIOS", "SETTLING_S", "STEADY_S", "STIFFNESS_SCALES", "cell_outcome",
+           "is_train_file", "run_train_pipeline", "train_headline", "train_winners"]
+
+#: Mesh damping ratios of the verdict [-] (the pair's).
+DAMPING_RATIOS = (0.03, 0.07, 0.12)
+#: Controller stiffness scales (controller's k = scale x plant's k) [-] (the pair's).
+STIFFNESS_SCALES = (0.9, 1.0, 1.1)
+#: Settling after the run-up and steady window [s] (the pair's verdict).
+SETTLING_S, STEADY_S = 0.5, 1.0
+#: --quick: settling and steady window [s].
+QUICK_SETTLING_S, QUICK_STEADY_S = 0.25, 0.25
+#: Tolerance of the verdict's adaptive integrator [-] (the step check runs at a tenth of it).
+VERDICT_RTOL = 1e-5
+_CACHE_NAMESPACE = "run-train"
+_TRAINS: dict[str, Drivetrain] = {}
+
+
+def default_workers() -> int:
+    """Worker processes of the train pipeline: the CPU count, at most 4."""
+    import os
+
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+def is_train_file(path: str | Path | None) -> bool:
+    """True when ``path`` (a TOML file or a shipped example name) holds a ``[train]`` table."""
+    import tomllib
+
+    if path is None:
+        return False
+    from gearctl.models.train_config import _example_path
+
+    p = _example_path(str(path))
+    if not p.is_file():
+        p2 = Path(__file__).resolve().parents[1] / "examples" / f"{Path(str(path)).stem}.toml"
+        if not p2.is_file():
+            return False
+        p = p2
+    try:
+        return "train" in tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
+
+
+def _train(source: str) -> Drivetrain:
+    from gearctl.models.train_config import load_train
+
+    if source not in _TRAINS:
+        _TRAINS[source] = load_train(source)
+    return _TRAINS[source]
+
+
+def cell_outcome(task: dict[str, Any]) -> dict[str, Any]:
+    """Run one cell (a picklable dict: ``source`` train file and :class:`TrainScenario` fields).
+
+    Returns a JSON-able dict: the task's fields, ``status`` ('ok', 'diverged', 'failed'),
+    ``diagnosis``, ``metrics`` (``simulate_train_case``) and ``tracks``.
+    """
+    from gearctl.run.train_loop import TrainScenario, simulate_train_case
+
+    fields = {k: v for k, v in task.items() if k not in ("source", "cache")}
+    out: dict[str, Any] = {**fields, "status": "ok", "diagnosis": "", "metrics": {}, "tracks": False,
+                           "from_cache": False}
+    sc = TrainScenario(_train(task["source"]), **fields)
+    cache = None
+    if task.get("cache", True):
+        from gearctl._cache import ResultCache
+
+        cache = ResultCache(_CACHE_NAMESPACE)
+        hit = cache.get(sc.key())
+        if hit is not None:
+            meta = hit[1]
+            meta["from_cache"] = True
+            return meta
+    t0 = time.perf_counter()
+    try:
+        m = simulate_train_case(sc, desc="")
+        out["metrics"] = m
+        out["tracks"] = bool(m["tracks"])
+    except DivergenceError as exc:
+        out.update(status="diverged", diagnosis=str(exc).split(";")[0],
+                   divergence_time_s=float(getattr(exc, "time", math.nan) or math.nan))
+    except GearctlError as exc:
+        out.update(status="failed", diagnosis=f"{type(exc).__name__}: {exc}")
+    out["wall_time_s"] = time.perf_counter() - t0
+    out = to_jsonable(out)
+    if cache is not None and out["status"] != "failed":
+        cache.put(sc.key(), {}, out)
+    return out
+
+
+def _run_cells(tasks: list[dict[str, Any]], workers: int, desc: str
+               ) -> tuple[dict[int, dict[str, Any]], bool]:
+    from gearctl._pool import run_tasks
+
+    done: dict[int, dict[str, Any]] = {}
+    try:
+        for i, ok, value in run_tasks(cell_outcome, tasks, max(1, min(workers, len(tasks))),
+                                      desc=desc):
+            if not ok and isinstance(value, KeyboardInterrupt):
+                return done, True
+            if not ok:
+                value = {**{k: v for k, v in tasks[i].items() if k != "source"},
+                         "status": "failed", "diagnosis": f"{type(value).__name__}: {value}",
+                         "metrics": {}, "tracks": False}
+            done[i] = value
+            m = value.get("metrics", {})
+            say(f"  {desc}: {value.get('law')}, case {value.get('case')}, zeta "
+                f"{value.get('damping_ratio')}, scale {value.get('stiffness_scale')}: "
+                f"{value['status']}" + (f", ripple {m.get('gear_speed_ripple_p2p_rad_per_s', math.nan):.4g}"
+                                        f" rad/s, tracks {value.get('tracks')}" if m else ""))
+    except KeyboardInterrupt:
+        return done, True
+    return done, False
+
+
+def _ripple(cell: dict[str, Any]) -> float:
+    return float(cell.get("metrics", {}).get("gear_speed_ripple_p2p_rad_per_s", math.nan))
+
+
+def train_winners(cells: list[dict[str, Any]]) -> dict[tuple[float, float], str | None]:
+    """(damping ratio, scale) -> the law with the smallest output-shaft ripple among those that
+    track (None: none tracks); conditions with no finished cell are left out."""
+    groups: dict[tuple[float, float], list[dict[str, Any]]] = {}
+    for c in cells:
+        groups.setdefault((c["damping_ratio"], c["stiffness_scale"]), []).append(c)
+    out: dict[tuple[float, float], str | None] = {}
+    for cond, cs in groups.items():
+        ranked = sorted((c for c in cs if c.get("status") == "ok" and c.get("tracks")
+                         and math.isfinite(_ripple(c))), key=_ripple)
+        out[cond] = ranked[0]["law"] if ranked else None
+    return out
+
+
+def train_headline(winners: dict[tuple[float, float], str | None], zetas: Any, scales: Any,
+                   horizon: str, quick: bool = False) -> str:
+    """The answer sentence: which law makes the output shaft smoothest, in how many conditions."""
+    counts: dict[str, int] = {}
+    for w in winners.values():
+        counts[w or "none"] = counts.get(w or "none", 0) + 1
+    n = sum(counts.values())
+    cond = (f"case 1, mesh damping ratio {', '.join(f'{z:g}' for z in zetas)}, controller "
+            f"stiffness scale {', '.join(f'{s:g}' for s in scales)}; {horizon}")
+    prefix = "Quick mode (a layout check, not a result): " if quick else ""
+    if n == 0:
+        return f"{prefix}No condition of the train verdict finished ({cond})."
+    laws = sorted((k for k in counts if k != "none"), key=lambda k: -counts[k])
+    none = counts.get("none", 0)
+    if len(laws) == 1 and not none:
+        return (f"{prefix}The {laws[0]} law makes the output shaft smoothest (the smallest "
+                f"output-shaft speed ripple among the laws that track) in all {n} conditions "
+                f"({cond}).")
+    if not laws:
+        return f"{prefix}No law tracks in any of the {n} conditions ({cond})."
+    split = ", ".join(f"the {k} law in {counts[k]}" for k in laws)
+    tail = f"; in {none} no law tracks" if none else ""
+    return (f"{prefix}No single law is smoothest: among the laws that track, the smoothest in the "
+            f"{n} conditions is {split}{tail} ({cond}).")
+
+
+def _geometry(train: Drivetrain) -> dict[str, Any]:
+    return train.summary()
+
+
+def _stiffness(train: Drivetrain) -> list[dict[str, Any]]:
+    import numpy as np
+
+    rows = []
+    for m in train.meshes:
+        k = m.stiffness
+        vals = np.asarray(getattr(k, "k", [getattr(k, "mean", math.nan)]), dtype=float)
+        rows.append({"stage": m.name, "model": getattr(k, "model", type(k).__name__),
+                     "k_mean_N_per_m": float(getattr(k, "mean", math.nan)),
+                     "k_min_N_per_m": float(vals.min()), "k_max_N_per_m": float(vals.max()),
+                     "mesh_period_rad": 2.0 * math.pi / m.pair.pinion.teeth,
+                     "phase_rad": m.phase, "damping_ratio": m.damping_ratio})
+    return rows
+
+
+def _normal_forms(train: Drivetrain) -> list[dict[str, Any]]:
+    rows = []
+    for b in train.bodies:
+        d = derive_train(train, b.name)
+        mean = d.get("internal_stability_mean_stiffness", {})
+        rows.append({"output": b.name, "relative_degree": d.get("relative_degree"),
+                     "alpha_at_operating_point": d.get("alpha_at_operating_point"),
+                     "beta_at_operating_point": d.get("beta_at_operating_point"),
+                     "internal_dynamics_mean_stiffness": mean.get("classification",
+                                                                  mean.get("stability")),
+                     "internal_eigenvalues_mean_stiffness_1_per_s": mean.get("eigenvalues_real_per_s")})
+    return rows
+
+
+def run_train_pipeline(source: str | Path, out: str | Path, *, quick: bool = False,
+                       workers: int | None = None, cache: bool = True,
+                       laws: Any = None) -> dict[str, Any]:
+    """Run the train pipeline (module docstring) on ``source`` and write ``out``.
+
+    Writes ``summary.json`` (units in the keys), ``cells.json`` and ``report.html`` in ``out``,
+    atomically, also after Ctrl-C (with what finished; then KeyboardInterrupt is re-raised).
+
+    ``laws`` limits the laws (default: every law of the train, ``law_names``).
+
+    Returns
+    -------
+    dict
+        The summary (``headline``, ``geometry``, ``stiffness``, ``normal_form``, ``cases``,
+        ``verdict``, ``step_check``, ``interrupted``).
+    """
+    from gearctl.run.train_loop import law_names, resolve_law
+
+    source = str(source)
+    train = _train(source)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    workers = workers or default_workers()
+    laws = law_names(train) if laws is None else [resolve_law(train, w) for w in laws]
+    zeta0 = train.meshes[0].damping_ratio
+    settling, steady = (QUICK_SETTLING_S, QUICK_STEADY_S) if quick else (SETTLING_S, STEADY_S)
+    run_up = 3.0 / SPEEDUP
+    t_end = run_up + settling + steady
+    horizon = (f"run-up {SPEEDUP:g}x faster (400 rad/s at the motor at {run_up:g} s), then "
+               f"{settling:g} s settling and a {steady:g} s steady window; controller at the "
+               f"nominal load")
+    summary: dict[str, Any] = {"train": train.name, "source": source, "quick": quick,
+                               "laws": laws, "interrupted": False,
+                               "assumptions": {
+                                   "load_knowledge": "nominal",
+                                   "damping_ratios": list(DAMPING_RATIOS if not quick else (zeta0,)),
+                                   "stiffness_scales": list(STIFFNESS_SCALES if not quick else (1.0,)),
+                                   "stiffness_models": sorted({getattr(m.stiffness, "model", "?")
+                                                               for m in train.meshes}),
+                                   "horizon": horizon}}
+    base = {"source": source, "speedup": SPEEDUP, "settling": settling, "t_end": t_end,
+            "load_knowledge": "nominal", "cache": cache, "method": "auto", "rtol": VERDICT_RTOL}
+
+    def write(interrupted: bool = False) -> None:
+        summary["interrupted"] = interrupted
+        atomic_write_json(out / "summary.json", to_jsonable(summary))
+        from gearctl.report.train_report import write_train_report
+
+        write_train_report(summary, out / "report.html")
+
+    try:
+        say(f"train {train.name!r}: geometry, stiffness, normal forms")
+        summary["geometry"] = _geometry(train)
+        summary["stiffness"] = _stiffness(train)
+        summary["normal_form"] = _normal_forms(train)
+        cases = (1,) if quick else (1, 2, 3)
+        case_tasks = [{**base, "law": law, "case": c, "damping_ratio": None,
+                       "stiffness_scale": 1.0} for c in cases for law in laws]
+        done, interrupted = _run_cells(case_tasks, workers, "train cases")
+        summary["cases"] = [done[i] for i in sorted(done)]
+        if interrupted:
+            raise KeyboardInterrupt
+        zetas = (zeta0,) if quick else DAMPING_RATIOS
+        scales = (1.0,) if quick else STIFFNESS_SCALES
+        v_tasks = [{**base, "law": law, "case": 1, "damping_ratio": z, "stiffness_scale": s}
+                   for z in zetas for s in scales for law in laws]
+        done, interrupted = _run_cells(v_tasks, workers, "train verdict")
+        cells = [done[i] for i in sorted(done)]
+        winners = train_winners(cells)
+        summary["verdict"] = {
+            "cells": cells, "damping_ratios": list(zetas), "stiffness_scales": list(scales),
+            "winners": [{"damping_ratio": z, "stiffness_scale": s, "law": w}
+                        for (z, s), w in sorted(winners.items())],
+            "headline": train_headline(winners, zetas, scales, horizon, quick)}
+        summary["headline"] = summary["verdict"]["headline"]
+        if interrupted:
+            raise KeyboardInterrupt
+        if not quick:
+            summary["step_check"] = _step_check(cells, base, workers)
+    except KeyboardInterrupt:
+        summary.setdefault("headline", "Interrupted before the verdict finished.")
+        write(True)
+        raise
+    write(False)
+    return summary
+
+
+def _step_check(cells: list[dict[str, Any]], base: dict[str, Any], workers: int
+                ) -> list[dict[str, Any]]:
+    """The two smoothest tracking laws of the nominal condition again at a tenth of the tolerance."""
+    nominal = [c for c in cells if c["damping_ratio"] == 0.07 and c["stiffness_scale"] == 1.0
+               and c.get("status") == "ok" and c.get("tracks")]
+    ranked = sorted(nominal, key=_ripple)[:2]
+    tasks = [{**base, "law": c["law"], "case": 1, "damping_ratio": 0.07, "stiffness_scale": 1.0,
+              "rtol": base["rtol"] / 10.0} for c in ranked]
+    done, interrupted = _run_cells(tasks, workers, "train step check")
+    rows = []
+    for i, c in enumerate(ranked):
+        if i not in done:
+            continue
+        r_half = _ripple(done[i])
+        rows.append({"law": c["law"], "rtol": base["rtol"],
+                     "ripple_p2p_rad_per_s": _ripple(c), "rtol_tight": base["rtol"] / 10.0,
+                     "ripple_p2p_tight_rad_per_s": r_half,
+                     "relative_change": (r_half - _ripple(c)) / _ripple(c)})
+    if interrupted:
+        raise KeyboardInterrupt
+    return rows
+
+
+def check_source(source: str | Path) -> Drivetrain:
+    """Load the train of ``source`` (InputError naming the stage when it is invalid)."""
+    try:
+        return _train(str(source))
+    except InputError:
+        raise

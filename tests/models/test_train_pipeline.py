@@ -1,0 +1,125 @@
+"""The train pipeline (gearctl.run.train) and its CLI: verdict logic, layout, Ctrl-C, bad input.
+
+The simulations are replaced by a stub where only the bookkeeping is under test (ranking, the
+headline, what an interrupt keeps); one real quick run of one law checks the files end to end.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+import gearctl.run.train as tr
+from gearctl.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "gearctl" / "examples"
+
+
+def _cell(law, ripple, tracks=True, status="ok", zeta=0.07, scale=1.0):
+    return {"law": law, "case": 1, "damping_ratio": zeta, "stiffness_scale": scale,
+            "status": status, "tracks": tracks,
+            "metrics": {"gear_speed_ripple_p2p_rad_per_s": ripple} if status == "ok" else {}}
+
+
+def test_winners_rank_only_laws_that_track():
+    cells = [_cell("baseline", 0.07), _cell("output-shaft", 0.01, tracks=False),
+             _cell("intermediate", 0.1),
+             _cell("baseline", 0.2, zeta=0.03), _cell("output-shaft", 0.05, zeta=0.03),
+             _cell("baseline", math.nan, status="diverged", zeta=0.12),
+             _cell("output-shaft", 0.3, tracks=False, zeta=0.12)]
+    w = tr.train_winners(cells)
+    assert w == {(0.07, 1.0): "baseline", (0.03, 1.0): "output-shaft", (0.12, 1.0): None}
+    text = tr.train_headline(w, (0.03, 0.07, 0.12), (1.0,), "h")
+    assert "No single law is smoothest" in text and "in 1 no law tracks" in text
+    one = tr.train_headline({(0.07, 1.0): "baseline"}, (0.07,), (1.0,), "h")
+    assert one.startswith("The baseline law makes the output shaft smoothest") and "all 1" in one
+
+
+def test_ctrl_c_keeps_finished_cells_and_exits_130(tmp_path, monkeypatch, capsys):
+    calls = []
+
+    def fake(task):
+        calls.append(task)
+        if task["damping_ratio"] is not None:  # the verdict's cells: Ctrl-C
+            raise KeyboardInterrupt
+        return {**_cell(task["law"], 0.1), "case": task["case"], "damping_ratio": None}
+
+    monkeypatch.setattr(tr, "cell_outcome", fake)
+    monkeypatch.setattr(tr, "default_workers", lambda: 1)  # in-process: the stub need not pickle
+    monkeypatch.setattr(tr, "_normal_forms", lambda train: [])
+    out = tmp_path / "o"
+    assert main(["run", "two_stage", "--out", str(out), "--quick", "-q"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] is True
+    assert [c["law"] for c in s["cases"]] == ["baseline", "input-shaft", "intermediate",
+                                              "output-shaft"]
+    assert s["verdict"]["cells"] == [] and "No condition" in s["headline"]
+    html = (out / "report.html").read_text()
+    assert "Interrupted" in html
+
+
+def test_quick_run_of_one_law_writes_the_report_answer_first(tmp_path):
+    out = tmp_path / "q"
+    s = tr.run_train_pipeline("two_stage", out, quick=True, workers=1, laws=["baseline"])
+    assert s["headline"].startswith("Quick mode")
+    assert "baseline law makes the output shaft smoothest" in s["headline"]
+    data = json.loads((out / "summary.json").read_text())
+    (cell,) = data["verdict"]["cells"]
+    m = cell["metrics"]
+    assert cell["tracks"] is True and m["method"] == "auto"
+    assert 0 < m["gear_speed_ripple_p2p_rad_per_s"] < 1.0
+    assert set(m["te_per_stage"]) == {"stage1", "stage2"}
+    assert [r["relative_degree"] for r in data["normal_form"]] == [2, 3, 4]
+    html = (out / "report.html").read_text()
+    assert html.index("Answer") < html.index("Verdict matrix") < html.index("Normal form")
+
+
+@pytest.mark.parametrize("edit, words", [
+    (('center_distance = "105mm"', 'center_distance = "104mm"'), ["stage 'stage1'", "105"]),
+    (("total_ratio = 7.875", "total_ratio = 8"), ["total_ratio", "stage1 2.5"]),
+    (('driver = "intermediate"', 'driver = "output"'), ["stage 'stage2'"]),
+    (('face_width = "30mm"', 'face_width = "30mm"\nhelix_angle = ["15deg", "15deg"]'),
+     ["stage 'stage2'", "helix hands"]),
+    (('face_width = "30mm"', 'face_width = "30mm"\nhelix_angle = ["15deg", "-12deg"]'),
+     ["stage 'stage2'", "mismatched helix angles"]),
+    (('face_width = "30mm"', 'face_width = "30mm"\nhelix_angle = ["15deg", "-15deg"]'),
+     ["stage 'stage2'", "not supported in trains yet"]),
+])
+@pytest.mark.parametrize("command", [["run", "{f}", "--out", "{o}"],
+                                     ["simulate", "--train", "{f}", "--t-end", "1ms"]])
+def test_bad_train_files_are_one_line_errors_naming_the_stage(tmp_path, capsys, edit, words,
+                                                             command):
+    text = (EXAMPLES / "two_stage.toml").read_text()
+    assert edit[0] in text
+    f = tmp_path / "bad.toml"
+    f.write_text(text.replace(edit[0], edit[1], 1 if "driver" in edit[0] else -1))
+    o = tmp_path / "out"
+    assert main([c.format(f=f, o=o) for c in command]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1, err
+    for w in words:
+        assert w in err, (w, err)
+    assert not o.exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "--train", "two_stage", "--plant", "6dof"], ["--plant", "pair option"]),
+    (["simulate", "--train", "two_stage", "--teeth", "30", "--design", "x"],
+     ["--teeth", "pair option"]),
+    (["simulate", "--train", "two_stage", "--controller", "gearbox"], ["must be one of"]),
+    (["simulate", "--controller", "output-shaft"], ["not a pair law", "--train"]),
+    (["simulate", "--train", "two_stage", "--controller-stiffness", "harmonics:5"],
+     ["scale:F"]),
+    (["simulate", "--train", "two_stage", "--load-knowledge", "estimated"], ["'--load-knowledge'"]),
+    (["run", "two_stage", "--only", "verdict"], ["'--only'", "train file"]),
+])
+def test_pair_only_options_with_a_train_are_one_line_errors(capsys, argv, words):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1, err
+    for w in words:
+        assert w in err, (w, err)
