@@ -8,7 +8,9 @@ as one CasADi fold. The reference is a motor profile (e.g. the thesis' run-up,
 :func:`gearctl.sim.reference.default_profile`) mapped to the controlled shaft by the rigid
 kinematic ratio. It answers "which shaft should the law control so that the output shaft runs
 smoothly" for an ideal model; the robust laws, observers, load knowledge and the verdict matrix
-of the pair (``gearctl.sim``) are not available for trains yet.
+of the pair (``gearctl.sim``) are not available here: the robust train laws (mismatched model,
+nominal load, integral action), their case studies and verdict are in
+:mod:`gearctl.run.train_loop` and :mod:`gearctl.run.train` (``gearctl run two_stage``).
 """
 
 from __future__ import annotations

@@ -377,7 +377,9 @@ def _model_law(model: Drivetrain, law: str, kp: float, ki: float) -> tuple[Any, 
     g = train_law_gains(law, r, kp, ki)
     p_values = np.asarray(system.param_values, dtype=float)
     key = {"kind": law, "gains": list(g), "model": _train_key(model), "r": r}
-    output = "pinion" if law == "input-shaft" else ("gear" if law == "output-shaft" else body)
+    # the reference of an intermediate or the output shaft: the motor profile times its ratio
+    # (ShaftReference; the pair's "gear" reference stops at the 4th derivative, r = 5 needs 5)
+    output = "pinion" if law == "input-shaft" else body
     if law == "input-shaft":
         return Controller(law, nf.tracking_law, output, r, g, p_values, 0, system.dynamics, key,
                           full_state=True), system
@@ -419,8 +421,7 @@ def build_train_loop(sc: TrainScenario) -> Any:
     xs, _, _ = model.operating_point(csys, 0.0, float(load.nominal))
     offsets = tuple((b, float(speeds[b]), float(-xs[j])) for j, b in enumerate(names))
     ref_cls = _shaft_reference_class()
-    gear_offset = float(-xs[li]) if sc.law == "output-shaft" else 0.0
-    reference = ref_cls(sc.profile(), ends.gear_ratio, gear_offset, offsets)
+    reference = ref_cls(sc.profile(), ends.gear_ratio, 0.0, offsets)
     x_init, _, _ = plant_train.operating_point(psys, 0.0, float(load.evaluate(0.0)))
     return build_closed_loop(plant, controller, reference, load, sc.load_knowledge, 200.0,
                              tuple(x_init.tolist()))
