@@ -123,3 +123,18 @@ def test_pair_only_options_with_a_train_are_one_line_errors(capsys, argv, words)
     assert err.startswith("error: ") and err.count("\n") == 1, err
     for w in words:
         assert w in err, (w, err)
+
+
+def test_cell_metrics_do_not_depend_on_storage_rate_or_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("GEARCTL_CACHE_DIR", str(tmp_path))
+    base = {"source": "two_stage", "law": "baseline", "case": 1, "t_end": 0.04, "dt": 5e-6,
+            "settling": 0.0, "method": "rk4"}
+    a = tr.cell_outcome({**base, "output_rate": 20e3})
+    b = tr.cell_outcome({**base, "output_rate": 50e3})
+    c = tr.cell_outcome({**base, "output_rate": 20e3})
+    assert a["status"] == b["status"] == "ok"
+    assert not a["from_cache"] and c["from_cache"]
+    for key in ("gear_speed_ripple_p2p_rad_per_s", "gear_speed_ripple_rms_rad_per_s",
+                "gear_tracking_error_steady_mean_rad", "peak_input_torque_N_m"):
+        assert b["metrics"][key] == pytest.approx(a["metrics"][key], rel=1e-9), key
+        assert c["metrics"][key] == a["metrics"][key], key
