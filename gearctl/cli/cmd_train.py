@@ -201,7 +201,7 @@ def extend_simulate_parser(p: argparse.ArgumentParser) -> None:
                                        if a.dest not in ("help",)})
 
 
-def _option_name(p_defaults: dict, dest: str) -> str:
+def _option_name(dest: str) -> str:
     return "--" + dest.replace("_", "-") if dest != "load_case" else "--case"
 
 
@@ -225,7 +225,7 @@ def train_dispatch(args: argparse.Namespace) -> int | None:
     given = [d for d, v in vars(args).items()
              if d not in TRAIN_SIMULATE_OPTIONS and d in defaults and v != defaults[d]]
     if given:
-        flags = ", ".join(_option_name(defaults, d) for d in sorted(given))
+        flags = ", ".join(_option_name(d) for d in sorted(given))
         raise InputError(f"{flags}: pair option(s), not valid with --train (the train file "
                          f"gives the gears; valid with --train: --case, --controller, "
                          f"--controller-stiffness scale:F, --load-knowledge known|nominal, "

@@ -48,7 +48,7 @@ from typing import Any
 
 from gearctl._io import atomic_write_json, to_jsonable
 from gearctl._progress import say
-from gearctl.errors import DivergenceError, GearctlError, InputError
+from gearctl.errors import DivergenceError, GearctlError
 from gearctl.models.drivetrain import Drivetrain, derive_train
 from gearctl.run.verdict import SPEEDUP
 
@@ -356,8 +356,5 @@ def _step_check(cells: list[dict[str, Any]], base: dict[str, Any], workers: int
 
 
 def check_source(source: str | Path) -> Drivetrain:
-    """Load the train of ``source`` (InputError naming the stage when it is invalid)."""
-    try:
-        return _train(str(source))
-    except InputError:
-        raise
+    """Load the train of ``source``; an invalid file raises InputError naming the stage."""
+    return _train(str(source))

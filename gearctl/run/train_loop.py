@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from gearctl._validate import check_in, check_int, check_positive, check_range
-from gearctl.errors import DivergenceError, InputError
+from gearctl.errors import InputError
 from gearctl.models.drivetrain import Drivetrain
 
 __all__ = ["CONTROLLER_HARMONICS", "EXTRA_POLE", "LAW_ALIASES", "LOAD_KNOWLEDGE", "TrainEnds",
@@ -443,24 +443,16 @@ def fastest_mode(loop: Any, n_angles: int = 24) -> float:
     x = ca.SX.sym("x", n)
     J = ca.Function("train_loop_jacobian", [t, x], [ca.jacobian(loop.rhs(t, x), x)])
     t0 = float(loop.reference.profile.end_of_motion_change)
-    idx = loop.plant.index
-    ratio = loop.plant.pair.gear_ratio
-    nb = loop.plant.n_states // 2
-    ends_teeth = max(loop.plant.pair.pinion.teeth, 1)
+    # kinematic angle of every body per motor angle (the ShaftReference's table, body order)
+    ratios = np.array([s for _, s, _ in loop.reference.offsets])
+    nb = ratios.size
+    period = 2.0 * math.pi / max(loop.plant.pair.pinion.teeth, 1)  # the fastest mesh's
     x0 = np.asarray(loop.x0, dtype=float)
-    # kinematic ratios of every body from the operating point's structure: angle of body j per
-    # motor angle, read off the reference offsets when present
-    table = {b: s for b, s, _ in getattr(loop.reference, "offsets", ())}
-    ratios = np.array(list(table.values())) if len(table) == nb else None
     lam = 0.0
     for k in range(n_angles):
-        phi = 2.0 * math.pi / ends_teeth * (k * 0.61803398875 % 1.0) * 7.0
+        # golden-ratio spread over 7 periods of the fastest mesh: every mesh at many phases
         xk = x0.copy()
-        if ratios is not None:
-            xk[:nb] += phi * ratios
-        else:
-            xk[idx["theta1"]] += phi
-            xk[idx["theta2"]] += phi / ratio
+        xk[:nb] += 7.0 * period * (k * 0.61803398875 % 1.0) * ratios
         vals = np.linalg.eigvals(np.array(J(t0, xk), dtype=float))
         lam = max(lam, float(np.max(np.abs(vals))))
     return lam
@@ -538,8 +530,3 @@ def simulate_train_case(sc: TrainScenario, desc: str = "", keep_result: bool = F
     if keep_result:
         m["result"] = res
     return m
-
-
-def divergence_time(exc: DivergenceError) -> float:
-    """Time of a divergence [s] (NaN when unknown)."""
-    return float(getattr(exc, "time", math.nan) or math.nan)
