@@ -206,7 +206,9 @@ def train_headline(winners: dict[tuple[float, float], str | None], zetas: Any, s
                 f"({cond}).")
     if not laws:
         return f"{prefix}No law tracks in any of the {n} conditions ({cond})."
-    split = ", ".join(f"the {k} law in {counts[k]}" for k in laws)
+    where = {k: ", ".join(f"{z:g}/{s:g}" for (z, s), w in sorted(winners.items()) if w == k)
+             for k in laws}
+    split = ", ".join(f"the {k} law in {counts[k]} (zeta/scale {where[k]})" for k in laws)
     tail = f"; in {none} no law tracks" if none else ""
     return (f"{prefix}No single law is smoothest: among the laws that track, the smoothest in the "
             f"{n} conditions is {split}{tail} ({cond}).")

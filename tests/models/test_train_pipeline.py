@@ -34,6 +34,8 @@ def test_winners_rank_only_laws_that_track():
     assert w == {(0.07, 1.0): "baseline", (0.03, 1.0): "output-shaft", (0.12, 1.0): None}
     text = tr.train_headline(w, (0.03, 0.07, 0.12), (1.0,), "h")
     assert "No single law is smoothest" in text and "in 1 no law tracks" in text
+    assert "the baseline law in 1 (zeta/scale 0.07/1)" in text
+    assert "the output-shaft law in 1 (zeta/scale 0.03/1)" in text
     one = tr.train_headline({(0.07, 1.0): "baseline"}, (0.07,), (1.0,), "h")
     assert one.startswith("The baseline law makes the output shaft smoothest") and "all 1" in one
 
