@@ -104,11 +104,21 @@ def _train(source: str) -> Drivetrain:
     return _TRAINS[source]
 
 
+#: Scenario fields of a cell -> their summary.json keys (units in the keys).
+_UNIT_KEYS = {"t_end": "t_end_s", "dt": "dt_s", "settling": "settling_s",
+              "output_rate": "output_rate_Hz", "kp": "kp_1_per_s", "ki": "ki_1_per_s2"}
+
+
+def _with_units(cell: dict[str, Any]) -> dict[str, Any]:
+    return {_UNIT_KEYS.get(k, k): v for k, v in cell.items()}
+
+
 def cell_outcome(task: dict[str, Any]) -> dict[str, Any]:
     """Run one cell (a picklable dict: ``source`` train file and :class:`TrainScenario` fields).
 
     Returns a JSON-able dict: the task's fields, ``status`` ('ok', 'diverged', 'failed'),
-    ``diagnosis``, ``metrics`` (``simulate_train_case``) and ``tracks``.
+    ``diagnosis``, ``metrics`` (``simulate_train_case``) and ``tracks``; quantities with their
+    unit in the key (``t_end_s``, ``settling_s``, ...).
     """
     from gearctl.run.train_loop import TrainScenario, simulate_train_case
 
@@ -125,7 +135,7 @@ def cell_outcome(task: dict[str, Any]) -> dict[str, Any]:
         if hit is not None:
             meta = hit[1]
             meta["from_cache"] = True
-            return meta
+            return _with_units(meta)
     t0 = time.perf_counter()
     try:
         m = simulate_train_case(sc, desc="")
@@ -140,7 +150,7 @@ def cell_outcome(task: dict[str, Any]) -> dict[str, Any]:
     out = to_jsonable(out)
     if cache is not None and out["status"] != "failed":
         cache.put(sc.key(), {}, out)
-    return out
+    return _with_units(out)
 
 
 def _run_cells(tasks: list[dict[str, Any]], workers: int, desc: str
@@ -154,9 +164,11 @@ def _run_cells(tasks: list[dict[str, Any]], workers: int, desc: str
             if not ok and isinstance(value, KeyboardInterrupt):
                 return done, True
             if not ok:
-                value = {**{k: v for k, v in tasks[i].items() if k != "source"},
-                         "status": "failed", "diagnosis": f"{type(value).__name__}: {value}",
-                         "metrics": {}, "tracks": False}
+                value = _with_units({**{k: v for k, v in tasks[i].items()
+                                        if k not in ("source", "cache")},
+                                     "status": "failed",
+                                     "diagnosis": f"{type(value).__name__}: {value}",
+                                     "metrics": {}, "tracks": False})
             done[i] = value
             m = value.get("metrics", {})
             say(f"  {desc}: {value.get('law')}, case {value.get('case')}, zeta "

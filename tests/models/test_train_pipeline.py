@@ -73,6 +73,7 @@ def test_quick_run_of_one_law_writes_the_report_answer_first(tmp_path):
     (cell,) = data["verdict"]["cells"]
     m = cell["metrics"]
     assert cell["tracks"] is True and m["method"] == "auto"
+    assert cell["t_end_s"] == pytest.approx(1.25) and "t_end" not in cell  # units in the keys
     assert 0 < m["gear_speed_ripple_p2p_rad_per_s"] < 1.0
     assert set(m["te_per_stage"]) == {"stage1", "stage2"}
     assert [r["relative_degree"] for r in data["normal_form"]] == [2, 3, 4]
