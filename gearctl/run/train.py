@@ -133,8 +133,9 @@ def cell_outcome(task: dict[str, Any]) -> dict[str, Any]:
         cache = ResultCache(_CACHE_NAMESPACE)
         hit = cache.get(sc.key())
         if hit is not None:
-            meta = hit[1]
-            meta["from_cache"] = True
+            # the entry may have been stored by another task of the same run (a case-1 cell with
+            # the train's own damping ratio is the verdict's nominal cell): this task's fields
+            meta = {**hit[1], **fields, "from_cache": True}
             return _with_units(meta)
     t0 = time.perf_counter()
     try:

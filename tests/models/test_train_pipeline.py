@@ -137,6 +137,11 @@ def test_cell_metrics_do_not_depend_on_storage_rate_or_cache(tmp_path, monkeypat
     c = tr.cell_outcome({**base, "output_rate": 20e3})
     assert a["status"] == b["status"] == "ok"
     assert not a["from_cache"] and c["from_cache"]
+    # the train's own damping ratio (None) and 0.07 are one run and one entry; each task keeps
+    # its own fields (the verdict's cells are grouped by them)
+    d = tr.cell_outcome({**base, "output_rate": 20e3, "damping_ratio": 0.07})
+    assert d["from_cache"] and d["damping_ratio"] == 0.07 and c.get("damping_ratio") is None
+    assert d["metrics"] == c["metrics"]
     for key in ("gear_speed_ripple_p2p_rad_per_s", "gear_speed_ripple_rms_rad_per_s",
                 "gear_tracking_error_steady_mean_rad", "peak_input_torque_N_m"):
         assert b["metrics"][key] == pytest.approx(a["metrics"][key], rel=1e-9), key
