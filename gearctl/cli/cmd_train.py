@@ -278,6 +278,13 @@ def _simulate_train(args: argparse.Namespace, defaults: dict) -> int:
                          "the stored samples",
                          "steady window from the end of the run-up (3 s) + 1 s; a horizon that "
                          "ends before it gives the second half of the run"]}
+    caveat = ""
+    if sc.method == "rk4" and sc.law not in ("baseline", "input-shaft"):
+        caveat = (f"RK4 at a fixed step is not accurate for the {sc.law} law: each stiffness jump "
+                  f"excites its fast internal mode and the ripple falls with the step (two_stage, "
+                  f"output-shaft law: 0.36 rad/s at 5 us, 0.011 with --integrator auto; "
+                  f"docs/trains.md); use --integrator auto")
+        summary["notes"].append(caveat)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         atomic_write_json(args.out / "summary.json", to_jsonable(summary))
@@ -298,6 +305,8 @@ def _simulate_train(args: argparse.Namespace, defaults: dict) -> int:
              f"{m['rms_input_torque_N_m']:.4g} N*m",
              "  TE p2p per stage            " + ", ".join(
                  f"{k} {v['te_steady_p2p_rad']:.4g} rad" for k, v in m["te_per_stage"].items())]
+    if caveat:
+        lines.append(f"  note: {caveat}")
     if not math.isfinite(m["gear_speed_ripple_p2p_rad_per_s"]):
         lines.append("  (no steady window: a longer --t-end)")
     if args.out is not None:
