@@ -40,6 +40,8 @@ def _law_rows(cells: list[dict[str, Any]], with_conditions: bool) -> tuple[list[
                      _cell_metric(c, "gear_tracking_error_steady_mean_rad"),
                      _cell_metric(c, "gear_speed_error_steady_mean_rad_per_s"),
                      _cell_metric(c, "rms_input_torque_steady_N_m"),
+                     _cell_metric(c, "gear_tracking_error_max_rad"),
+                     _cell_metric(c, "rms_input_torque_N_m"),
                      _cell_metric(c, "peak_input_torque_N_m"),
                      "yes" if tracks else "no"])
         classes.append("fail" if c.get("status") != "ok" else ("" if tracks else "notrack"))
@@ -48,6 +50,7 @@ def _law_rows(cells: list[dict[str, Any]], with_conditions: bool) -> tuple[list[
 
 _LAW_HEADER = ["law", "status", "output ripple p2p [rad/s]", "output tracking mean [rad]",
                "output speed error mean [rad/s]", "RMS motor torque, steady [N m]",
+               "max output error, whole run [rad]", "RMS motor torque, whole run [N m]",
                "peak motor torque [N m]", "tracks"]
 
 
@@ -73,7 +76,9 @@ def write_train_report(summary: dict[str, Any], path: str | Path) -> Path:
              f"Ripple: the output-shaft speed error through the 100 Hz high-pass, full rate, "
              f"steady window. Peak motor torques of the model-based laws are impulses at the "
              f"stiffness jumps and change with the integrator tolerance: a limit, not a number "
-             f"(the RMS is converged).</p></div>")
+             f"(the RMS is converged). The ranking uses the steady window, as the pair's; the "
+             f"tables also give each law's largest output error and RMS torque over the whole "
+             f"run, start-up included.</p></div>")
     v = summary.get("verdict")
     if v:
         page.heading("Verdict matrix (case 1)", 2)
