@@ -197,8 +197,11 @@ def extend_simulate_parser(p: argparse.ArgumentParser) -> None:
     for action in p._actions:
         if "--controller" in action.option_strings and action.choices is not None:
             action.choices = _LawChoices((*action.choices, "input-shaft", "output-shaft"))
-    p.set_defaults(_simulate_defaults={a.dest: a.default for a in p._actions
-                                       if a.dest not in ("help",)})
+    first: dict[str, object] = {}  # argparse fills a dest from its FIRST action's default
+    for a in p._actions:
+        if a.dest != "help":
+            first.setdefault(a.dest, a.default)
+    p.set_defaults(_simulate_defaults=first)
 
 
 def _option_name(dest: str) -> str:

@@ -119,6 +119,9 @@ def test_bad_train_files_are_one_line_errors_naming_the_stage(tmp_path, capsys, 
      ["scale:F"]),
     (["simulate", "--train", "two_stage", "--load-knowledge", "estimated"], ["'--load-knowledge'"]),
     (["run", "two_stage", "--only", "verdict"], ["'--only'", "train file"]),
+    # the NMPC's own flags keep their defaults: the error is about the controller, not them
+    (["simulate", "--train", "two_stage", "--controller", "nmpc"], ["'nmpc'", "must be one of"]),
+    (["simulate", "--train", "two_stage", "--horizon", "5"], ["--horizon", "pair option"]),
 ])
 def test_pair_only_options_with_a_train_are_one_line_errors(capsys, argv, words):
     assert main(argv) == 2
