@@ -694,8 +694,9 @@ def config_from_dict(data: dict, *, text: str | None = None, source: str | None 
     if isinstance(data.get("train"), dict):  # a gear-train file (gearctl.models.train_config)
         name = (Path(source).stem if source and example_path(source) is not None
                 else source or "FILE")
-        raise InputError(f"{source or 'config'} is a gear-train file: gearctl run takes a pair "
-                         f"config; use `gearctl train show|derive|simulate {name}`")
+        raise InputError(f"{source or 'config'} is a gear-train file, not a pair config: run it "
+                         f"with `gearctl run {name}` (the train pipeline) or "
+                         f"`gearctl train show|derive|simulate {name}`")
     sections: dict[str, Any] = {}
     root: dict[str, Any] = {}
     for key, value in data.items():
