@@ -4,7 +4,9 @@ Same closed loop (default pair, energy-foundation plant, case 1, nominal load), 
 RK4 step (1e-6 s); the continuous loop evaluates the law at every RK4 stage, the sampled loop
 once per sample (Ts = 100 us, ZOH, delay 1 sample, 30 N*m saturation, 2 kHz current loop) with
 the RK4 substeps of the plant folded inside one compiled mapaccum over the samples. Compile time
-is reported separately (it is cached on disk by content hash). The laws run are the baseline and
+is reported separately (it is cached on disk by content hash). The sampled loop runs twice: RK4
+at 1 us and the adaptive path (``method='auto'``: DOPRI5 per zero-order-hold segment, sample
+instants and stiffness jumps as events, rtol 1e-6). The laws run are the baseline and
 the thesis' pinion law without delay (at 10 kHz the gear law diverges, and the pinion law too
 with one sample of delay: see ``gearctl margins``).
 
@@ -42,17 +44,29 @@ def main() -> int:
         cont = integrate(loop, t_end=t_end, dt=1e-6, output_rate=20000)
         t_cont = time.perf_counter() - t0
         opts = DriveOptions(1e-4, delay, torque_limit=30.0, current_bandwidth=2000.0)
-        first = simulate_sampled(loop, opts, t_end=min(t_end, 0.01), dt=1e-6, output_rate=20000)
-        t0 = time.perf_counter()
-        samp = simulate_sampled(loop, opts, t_end=t_end, dt=1e-6, output_rate=20000)
-        t_samp = time.perf_counter() - t0
-        t_int = samp.result.info["wall_time_s"]
-        s = samp.summary()
-        print(f"{law:8s} continuous {t_cont:7.3f} s ({cont.steps / t_cont / 1e6:5.2f} M steps/s) | "
-              f"sampled Ts=100us delay {delay}: {t_samp:7.3f} s with post-processing, "
-              f"{t_int:.3f} s integrating (compile {first.result.info['compile_time_s']:.2f} s) "
-              f"-> integration {t_cont / t_int:.2f}x, whole call {t_cont / t_samp:.2f}x the "
-              f"continuous speed; peak requested torque {s['peak_requested_torque_N_m']:.3g} N*m")
+        line = [f"{law:8s} continuous rk4 {t_cont:7.3f} s ({cont.steps / t_cont / 1e6:5.2f} M steps/s)"]
+        summ = {}
+        for method in ("rk4", "auto"):
+            first = simulate_sampled(loop, opts, t_end=min(t_end, 0.01), dt=1e-6, output_rate=20000,
+                                     method=method)
+            t0 = time.perf_counter()
+            samp = simulate_sampled(loop, opts, t_end=t_end, dt=1e-6, output_rate=20000, method=method)
+            t_samp = time.perf_counter() - t0
+            info = samp.result.info
+            summ[method] = samp.summary()
+            line.append(f"  sampled {method} (Ts=100us, delay {delay}): {t_samp:7.3f} s whole call, "
+                        f"{info['wall_time_s']:.3f} s integrating, {info['steps']} steps "
+                        f"({info['rejected_steps']} rejected), "
+                        f"compile {first.result.info['compile_time_s']:.2f} s "
+                        f"-> whole call {t_cont / t_samp:.2f}x the continuous loop's speed")
+        a, b = summ["rk4"], summ["auto"]
+        line.append(f"  agreement: ripple p2p {a['gear_speed_ripple_p2p_rad_per_s']:.6g} (rk4) vs "
+                    f"{b['gear_speed_ripple_p2p_rad_per_s']:.6g} (auto) rad/s; final pinion speed "
+                    f"{a['final_pinion_speed_rad_per_s']:.9g} vs "
+                    f"{b['final_pinion_speed_rad_per_s']:.9g} rad/s; "
+                    f"peak requested torque {a['peak_requested_torque_N_m']:.4g} vs "
+                    f"{b['peak_requested_torque_N_m']:.4g} N*m")
+        print("\n".join(line), flush=True)
     return 0
 
 

@@ -312,11 +312,10 @@ def _sample_function(sl: SampledLoop, q: int) -> Any:
     """Function (acc, noise) -> (acc_next, stored (n_p+3, q), stats (2*N_EXT+N_INT, q), law)."""
     import casadi as ca
 
-    loop, o = sl.loop, sl.options
+    loop = sl.loop
     plant = loop.plant
     n_p, n_c = plant.n_states, sl.n_cont
-    idx = plant.index
-    Ts, dt = o.sample_time, sl.dt
+    dt = sl.dt
     m = sl.n_sub // q
     rhs = _continuous_rhs(sl)
 
@@ -343,26 +342,7 @@ def _sample_function(sl: SampledLoop, q: int) -> Any:
                            [out[:1 + n_c], out[1 + n_c:], y0[2]])
     inner = interval.mapaccum("drive_intervals", q, 1, {})
 
-    # ---- the sample instant (SX: sensors, law, limits)
-    acc = ca.SX.sym("acc", sl.n_acc)
-    noise = ca.SX.sym("noise", 2)
-    tk = acc[0]
-    xk = acc[1:1 + n_p]
-    nd = len(DISCRETE_STATES)
-    th1, th2 = xk[idx["theta1"]], xk[idx["theta2"]]
-    if o.encoder_counts is None:
-        meas = ca.vertcat(th1, th2, xk[idx["omega1"]], xk[idx["omega2"]])
-    else:
-        qe = o.encoder_step
-        reads = [(ca.floor(th / qe + noise[i]) + 0.5) * qe for i, th in enumerate((th1, th2))]
-        meas = ca.vertcat(*reads[:n_measurements(o)])
-    c = loop.controller
-    ref = ca.vertcat(loop.reference.casadi_vector(tk, c.output, int(c.relative_degree) + 1),
-                     _load_hat(sl, tk))
-    d_new, out = controller_step_function(sl)(acc[1 + n_c:], meas, ref)
-    u_cmd, u_req = out[0], out[1]
-    instant = ca.Function("drive_instant", [acc, noise], [u_cmd, d_new, u_req, meas])
-    del xk, Ts
+    instant = _instant_function(sl)
 
     accm = ca.MX.sym("acc", sl.n_acc)
     nm = ca.MX.sym("noise", 2)
@@ -376,6 +356,37 @@ def _sample_function(sl: SampledLoop, q: int) -> Any:
     if sl.n_obs:
         law_rec = ca.vertcat(law_rec, d_n[nd + sl.n_z:nd + sl.n_z + 4])
     return ca.Function("drive_sample", [accm, nm], [acc_next, stored, ext, law_rec])
+
+
+def _instant_function(sl: SampledLoop) -> Any:
+    """Function (acc, noise) -> (u_cmd, controller state next, u_req, meas): the sample instant.
+
+    ``acc`` = [t_k; continuous states; controller state] (the first ``n_acc`` entries of the
+    accumulator), ``noise`` = encoder noise of the two shafts [counts].
+    """
+    import casadi as ca
+
+    loop, o = sl.loop, sl.options
+    plant = loop.plant
+    n_p, n_c = plant.n_states, sl.n_cont
+    idx = plant.index
+    acc = ca.SX.sym("acc", sl.n_acc)
+    noise = ca.SX.sym("noise", 2)
+    tk = acc[0]
+    xk = acc[1:1 + n_p]
+    th1, th2 = xk[idx["theta1"]], xk[idx["theta2"]]
+    if o.encoder_counts is None:
+        meas = ca.vertcat(th1, th2, xk[idx["omega1"]], xk[idx["omega2"]])
+    else:
+        qe = o.encoder_step
+        reads = [(ca.floor(th / qe + noise[i]) + 0.5) * qe for i, th in enumerate((th1, th2))]
+        meas = ca.vertcat(*reads[:n_measurements(o)])
+    c = loop.controller
+    ref = ca.vertcat(loop.reference.casadi_vector(tk, c.output, int(c.relative_degree) + 1),
+                     _load_hat(sl, tk))
+    d_new, out = controller_step_function(sl)(acc[1 + n_c:], meas, ref)
+    u_cmd, u_req = out[0], out[1]
+    return ca.Function("drive_instant", [acc, noise], [u_cmd, d_new, u_req, meas])
 
 
 def _chunk_function(sl: SampledLoop, q: int, n_samples: int) -> Any:
@@ -522,7 +533,8 @@ class SampledResult:
 def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None = None,
                      dt: float | None = None, output_rate: float | None = None,
                      chunk_steps: int = 10_000, max_te: float = 0.1, max_speed: float = 1e5,
-                     desc: str = "simulate (sampled)") -> SampledResult:
+                     desc: str = "simulate (sampled)", method: str = "rk4",
+                     rtol: float | None = None) -> SampledResult:
     """Run the sampled-data closed loop of ``config`` with the drive ``options``.
 
     Parameters
@@ -534,9 +546,16 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
         Sample time, delay, actuator and sensors.
     t_end, dt, output_rate : float, optional
         Horizon [s], RK4 step [s], storage rate [Hz] (rounded so that a sample holds a whole
-        number of stored intervals; at most one stored interval per sample below 1/Ts).
+        number of stored intervals; at most one stored interval per sample below 1/Ts). With
+        ``method='auto'`` ``dt`` is not used and one interval per sample is stored.
     chunk_steps : int
         RK4 steps per compiled call.
+    method : str
+        'rk4' (fixed step ``dt``, Ts a whole multiple of it) or 'auto' (adaptive DOPRI5 on each
+        zero-order-hold segment, the sample instants and stiffness jumps as events; see
+        :mod:`gearctl.drive.adaptive`).
+    rtol : float, optional
+        Tolerance of 'auto' [-], in [1e-10, 1e-2] (default :data:`gearctl.defaults.RTOL`).
     max_te, max_speed : float
         Divergence thresholds [rad], [rad/s].
 
@@ -565,10 +584,18 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
     if output_rate is None:  # the mesh-resolving default of gearctl.defaults
         top = float(np.max(np.abs(loop.reference.pinion(np.linspace(0.0, t_end, 201), 1))))
         output_rate = defaults.default_output_rate(loop.plant.pair.pinion.teeth, max(top, 1.0))
-    from gearctl._validate import check_positive
+    from gearctl._validate import check_in, check_positive, check_range
 
     t_end = check_positive("t_end", t_end, "s")
     output_rate = check_positive("output_rate", output_rate, "Hz")
+    check_in("method", method, ("rk4", "auto"))
+    auto = method == "auto"
+    if auto:
+        from gearctl.drive import adaptive
+        from gearctl.sim.integrate import RTOL_RANGE
+
+        rtol = check_range("rtol", defaults.RTOL if rtol is None else rtol, *RTOL_RANGE)
+        dt = options.sample_time  # no fixed step: one segment per sample
     sl = build_sampled_loop(loop, options, dt)
     Ts = options.sample_time
     q = max(1, min(sl.n_sub, round(Ts * output_rate)))
@@ -576,9 +603,20 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
         q -= 1
     n_total = max(1, math.ceil(t_end / Ts - 1e-9))
     n_chunk = max(1, min(n_total, round(chunk_steps / sl.n_sub)))
+    if auto:
+        n_chunk = max(1, min(n_total, round(0.01 / Ts)))  # ~10 ms of samples per call
+        n_att = n_att0 = adaptive.initial_attempts(Ts)
+        n_att_max = n_att
+        h_max = min(Ts, 1e-4)
     n_chunks = math.ceil(n_total / n_chunk)
     t0c = _time.perf_counter()
-    chunk = _chunk_function(sl, q, n_chunk)
+
+    def compiled_chunk() -> Any:
+        if auto:
+            return adaptive.dopri_chunk_function(sl, n_chunk, n_att, rtol, h_max)
+        return _chunk_function(sl, q, n_chunk)
+
+    chunk = compiled_chunk()
     compile_time = _time.perf_counter() - t0c
 
     plant = loop.plant
@@ -603,8 +641,9 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
         P0 = np.diag([max(qe, 1e-9) ** 2] * 2 + [1e-4, 1e-4])
         obs0 = [*x4, *P0.ravel(order="F")]
     z0 = x0[n_p:n_p + sl.n_z]
-    acc = np.concatenate([[0.0], xc0, d0, z0, obs0])
+    acc = np.concatenate([[0.0], xc0, d0, z0, obs0, [min(Ts, 1e-6), 1e-4] if auto else []])
     acc0 = acc.copy()
+    accepted = rejected = 0
     n_store = n_chunks * n_chunk * q
     stored = np.empty((n_p + N_AUX + 1, n_store))
     ext = np.empty((2 * N_EXT + N_INT, n_store))
@@ -619,7 +658,28 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
             acc[0] = c * n_chunk * Ts
             noise = (rng.normal(0.0, options.encoder_noise_counts, size=(n_chunk, 2)).T
                      if options.encoder_noise_counts > 0 else np.zeros((2, n_chunk)))
-            acc_end, st, ex, lw = (np.asarray(v) for v in chunk(acc, noise))
+            if auto:
+                n_att = n_att0  # each chunk starts from the base budget
+                chunk = compiled_chunk()
+                while True:
+                    acc_end, st, ex, lw, extra = (np.asarray(v) for v in chunk(acc, noise))
+                    if np.all(extra[0] > 0.5) or not np.all(np.isfinite(acc_end)):
+                        break
+                    n_att *= 2  # a segment needed more attempts: recompute with twice the budget
+                    if n_att > 4096:
+                        from gearctl.errors import SolverError
+
+                        raise SolverError(f"the adaptive sampled loop needs more than 4096 steps per "
+                                          f"sample near t = {acc[0]:.6g} s; rtol = {rtol:g} cannot be "
+                                          "met there: use a looser 'rtol' or method 'rk4'")
+                    t1c = _time.perf_counter()
+                    chunk = compiled_chunk()
+                    compile_time += _time.perf_counter() - t1c
+                n_att_max = max(n_att_max, n_att)
+                accepted += int(extra[1].sum())
+                rejected += int(extra[2].sum())
+            else:
+                acc_end, st, ex, lw = (np.asarray(v) for v in chunk(acc, noise))
             sl_s = slice(c * n_chunk * q, (c + 1) * n_chunk * q)
             stored[:, sl_s], ext[:, sl_s] = st, ex
             law[:, c * n_chunk:(c + 1) * n_chunk] = lw
@@ -641,9 +701,12 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
         interrupted = True
     wall = _time.perf_counter() - t_start
     n_keep = min(done, n_total * q)
+    timing = dict(wall_time_s=wall, compile_time_s=compile_time, steps=n_keep * (sl.n_sub // q))
+    if auto:
+        timing.update(steps=accepted, rejected_steps=rejected, method="auto+zoh", rtol=rtol,
+                      attempts_per_sample=n_att_max)
     out = _result(sl, x0, stored[:, :n_keep], ext[:, :n_keep], law[:, :n_keep // q], q, u0, cfg,
-                  dict(wall_time_s=wall, compile_time_s=compile_time, steps=n_keep * (sl.n_sub // q)),
-                  acc0[1 + sl.n_cont:])
+                  timing, acc0[1 + sl.n_cont:sl.n_acc])
     if err is not None:
         err.partial = out
         raise err
@@ -699,14 +762,19 @@ def _result(sl: SampledLoop, x0: np.ndarray, stored: np.ndarray, ext: np.ndarray
     settling = cfg.settling if cfg is not None else 1.0
     info = {
         "label": (cfg.label if cfg is not None else "") + f", sampled at {o.sample_time:g} s",
-        "steps": int(timing["steps"]), "rejected_steps": 0, "wall_time_s": timing["wall_time_s"],
+        "steps": int(timing["steps"]), "rejected_steps": int(timing.get("rejected_steps", 0)),
+        "wall_time_s": timing["wall_time_s"],
         "compile_time_s": timing["compile_time_s"],
         "steps_per_s": timing["steps"] / timing["wall_time_s"] if timing["wall_time_s"] > 0 else math.nan,
-        "method": "rk4+zoh", "dt_s": sl.dt, "t_end_s": float(t[-1]), "output_rate_Hz": 1.0 / h,
+        "method": timing.get("method", "rk4+zoh"),
+        "dt_s": sl.dt if "rtol" not in timing else math.nan,
+        "t_end_s": float(t[-1]), "output_rate_Hz": 1.0 / h,
         "interrupted": False, "steady_start_s": float(ref.profile.end_of_motion_change) + settling,
         "ripple_window_s": 0.01, "static_mesh_force_N": nominal / pair.gear.base_radius,
         "rb1_m": pair.pinion.base_radius, "rb2_m": pair.gear.base_radius,
     }
+    if "rtol" in timing:
+        info.update(rtol=timing["rtol"], attempts_per_sample=timing["attempts_per_sample"])
     if cfg is not None:
         info["config"] = cfg.summary()
     fc, zeta = _ripple_filter()
