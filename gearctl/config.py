@@ -280,12 +280,34 @@ class DriveConfig:
     observer: str = _f("none", "str", "state estimator of the model-based laws: 'none', 'linear' "
                        "or 'ekf' (the baseline law never uses one)", choices=("none", "linear", "ekf"))
     seed: int = _f(0, "int", "seed of the encoder noise", low=0, high=2**32 - 1)
+    estimate_load: bool = _f(False, "bool", "the observer also estimates the load torque (a "
+                             "random-walk state) and the laws use that estimate (needs observer)")
 
     def options(self) -> Any:
         """The validated :class:`gearctl.drive.options.DriveOptions` of this table."""
         from gearctl.drive.options import DriveOptions
 
         return DriveOptions(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+
+
+@dataclass(frozen=True)
+class DriveStudyConfig:
+    """``[drive_study]``: the drive study of ``gearctl run`` (with ``[drive]``; gearctl.drive.study)."""
+
+    rates: tuple = _f((5e3, 10e3, 20e3, 40e3, 50e3, 100e3, 200e3), "list", "coarse grid of sample "
+                      "rates (each a whole number of microseconds), refined by bisection",
+                      item="frequency", low=100.0, high=1e6, min_len=2)
+    delays: tuple = _f((0, 1), "list", "computation delays [samples]", item="int", low=0, high=1,
+                       min_len=1)
+    encoder_counts: int = _f(131072, "int", "motor encoder resolution [counts/rev]", low=4, high=2**40)
+    current_bandwidth: float | None = _f(None, "frequency", "current-loop bandwidth of every run "
+                                         "(unset: ideal)", low=0.0, low_inclusive=False)
+    t_end: float = _f(4.5, "time", "horizon of each run (the run-up ends at 3 s)", low=0.0,
+                      low_inclusive=False, high=100.0)
+    method: str = _f("auto", "str", "integrator of the sampled loop: 'auto' or 'rk4' (at 1 us)",
+                     choices=("auto", "rk4"))
+    workers: int = _f(1, "int", "worker processes", low=1, high=64)
+    refine: bool = _f(True, "bool", "refine each lowest rate by bisection on the sample time")
 
 
 @dataclass(frozen=True)
@@ -303,6 +325,8 @@ class RunConfig:
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     #: ``[drive]``; None (the table absent): no drive section in ``gearctl run``.
     drive: DriveConfig | None = None
+    #: ``[drive_study]``; None: no drive study (it runs in the drive stage, so it needs [drive]).
+    drive_study: DriveStudyConfig | None = None
     name: str = "built-in default pair"
     source: str | None = field(default=None, compare=False)
     #: True when ``integrator.output_rate`` was not given and follows the default rule.
@@ -428,7 +452,7 @@ _SECTION_CLASSES: dict[str, type] = {
 }
 _ROOT_KEYS = ("name",)
 #: Tables that are None unless given (their keys still have defaults inside the table).
-_OPTIONAL_SECTIONS: dict[str, type] = {"drive": DriveConfig}
+_OPTIONAL_SECTIONS: dict[str, type] = {"drive": DriveConfig, "drive_study": DriveStudyConfig}
 #: Every table of the schema.
 _ALL_SECTIONS: dict[str, type] = {**_SECTION_CLASSES, **_OPTIONAL_SECTIONS}
 

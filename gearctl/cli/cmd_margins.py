@@ -50,6 +50,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                                   "continuous)"))
     p.add_argument("--delay", type=int, default=0,
                    help="computation delay [samples] (0 or 1; needs --sample-time)")
+    p.add_argument("--time-delay", type=Quantity("time", "--time-delay"), default=0.0,
+                   help=unit_help("time", "a continuous time delay in the continuous loop, e.g. "
+                                  "20us (default 0; a sampled loop takes --delay in samples)"))
+    p.add_argument("--delay-model", choices=("exact", "pade"), default="exact",
+                   help="how --time-delay enters: 'exact' e^(-j w tau) (default) or a Pade "
+                   "approximant (control.pade)")
+    p.add_argument("--pade-order", type=int, default=5,
+                   help="order of the Pade approximant (1..20, default 5)")
     p.add_argument("--mesh-angle", default="averaged", metavar="averaged|ANGLE",
                    help="'averaged' over a mesh period (default), or a pinion angle at which the "
                    "mesh is frozen [bare number: deg]")
@@ -79,12 +87,18 @@ def run(args: argparse.Namespace) -> int:
     elif delay:
         raise InputError("'--delay' [samples] needs --sample-time")
     mesh_angle = _mesh_angle(args.mesh_angle)
+    check_positive("--time-delay", args.time_delay, "s", allow_zero=True)
+    check_int("--pade-order", args.pade_order, minimum=1, maximum=20)
+    if args.time_delay and args.sample_time is not None:
+        raise InputError("'--time-delay' is for the continuous loop: with --sample-time give the "
+                         "delay in samples (--delay)")
     check_positive("--damping-ratio", args.damping_ratio, allow_zero=True)
     cfg = scenario(case=None, controller=args.controller, load=float(args.load),
                    controller_stiffness=args.controller_stiffness, plant_model=args.plant_model,
                    damping_ratio=args.damping_ratio, load_knowledge="nominal",
                    pair=pair_from_args(args), t_end=1.0)
-    m = loop_margins(cfg, args.speed, args.sample_time, delay, mesh_angle)
+    m = loop_margins(cfg, args.speed, args.sample_time, delay, mesh_angle, time_delay=args.time_delay,
+                     delay_model=args.delay_model, pade_order=args.pade_order)
     summary = m.summary()
     if args.plot:
         _plot(m, args.plot)
@@ -93,6 +107,9 @@ def run(args: argparse.Namespace) -> int:
         print_json(summary)
         return 0
     ts = "continuous" if args.sample_time is None else f"Ts = {args.sample_time:g} s, delay {delay}"
+    if args.time_delay:
+        ts += (f", time delay {args.time_delay:g} s ("
+               + ("exact" if args.delay_model == "exact" else f"Pade order {args.pade_order}") + ")")
     angle = ("mesh angle averaged over a mesh period" if mesh_angle == "averaged"
              else f"mesh frozen at {mesh_angle:g} rad")
     lines = [

@@ -196,7 +196,7 @@ def _segment_function(sl: Any, n_att: int, rtol: float, h_max: float) -> Any:
     nd = len(S.DISCRETE_STATES)
     law_rec = ca.vertcat(u_r, u_c, meas_m)
     if sl.n_obs:
-        law_rec = ca.vertcat(law_rec, d_n[nd + sl.n_z:nd + sl.n_z + 4])
+        law_rec = ca.vertcat(law_rec, d_n[nd + sl.n_z:nd + sl.n_z + sl.n_x_obs])
     extra = ca.vertcat(finished, s_end[o + 2 * n_ext], s_end[o + 2 * n_ext + 1])
     return ca.Function("drive_segment", [accm, nm], [acc_next, stored, stats, law_rec, extra])
 

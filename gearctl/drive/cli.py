@@ -25,7 +25,7 @@ FLAGS = {
     "torque_rate_limit": "--torque-rate-limit", "current_bandwidth": "--current-bandwidth",
     "encoder_counts": "--encoder-counts", "encoder_noise_counts": "--encoder-noise",
     "speed_filter_bandwidth": "--speed-filter", "measure": "--measure", "observer": "--observer",
-    "seed": "--drive-seed",
+    "seed": "--drive-seed", "estimate_load": "--estimate-load",
 }
 _DEST = {flag: "drive_" + field if field in ("delay", "seed") else field for field, flag in FLAGS.items()}
 
@@ -84,6 +84,9 @@ def add_drive_arguments(parser: argparse.ArgumentParser) -> None:
                    help="state estimator for the model-based laws (default none)")
     g.add_argument("--drive-seed", dest="drive_seed", type=int, default=0,
                    help="seed of the encoder noise (default 0)")
+    g.add_argument("--estimate-load", action="store_true",
+                   help="the observer also estimates the load torque (a random-walk state) and "
+                        "the law uses that estimate (needs --observer)")
 
 
 def _flagged(exc: InputError) -> InputError:
@@ -114,11 +117,11 @@ def drive_options_from_args(args: argparse.Namespace, law: str | None = None,
         "encoder_noise_counts": get("encoder_noise_counts", 0.0),
         "speed_filter_bandwidth": get("speed_filter_bandwidth"),
         "measure": get("measure", "both"), "observer": get("observer", "none"),
-        "seed": get("drive_seed", 0),
+        "seed": get("drive_seed", 0), "estimate_load": bool(get("estimate_load", False)),
     }
     if values["sample_time"] is None:
         given = [FLAGS[k] for k, v in values.items()
-                 if k != "sample_time" and v not in (None, 0, 0.0, "both", "none")]
+                 if k != "sample_time" and v not in (None, 0, 0.0, "both", "none", False)]
         if given:
             raise InputError(f"{', '.join(given)} need(s) --sample-time (the digital drive)")
         return None

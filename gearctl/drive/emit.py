@@ -71,8 +71,10 @@ def _doc_arrays(sl: Any, n_meas: int, r: int) -> str:
                      "[rad*s]")
     n += sl.n_z
     if sl.n_obs:
-        lines += [f" *   [{n}..{n + 3}] observer estimate theta1, theta2 [rad], omega1, omega2 [rad/s]",
-                  f" *   [{n + 4}..{n + 19}] its covariance P (4x4, column-major) [SI]"]
+        nx = sl.n_x_obs
+        lines += [f" *   [{n}..{n + nx - 1}] observer estimate theta1, theta2 [rad], omega1, omega2 [rad/s]"
+                  + (", load torque T2 [N*m]" if nx == 5 else ""),
+                  f" *   [{n + nx}..{n + nx + nx * nx - 1}] its covariance P ({nx}x{nx}, column-major) [SI]"]
     if o.encoder_counts is None:
         meas = " *   [0] theta1 [rad], [1] theta2 [rad], [2] omega1 [rad/s], [3] omega2 [rad/s] (exact)"
     elif n_meas == 1:
@@ -143,7 +145,11 @@ def emit_controller_c(loop: Any, options: Any, directory: str | os.PathLike, pre
     if sl.n_obs:
         qe = max(options.encoder_step, 1e-9)
         P0 = np.diag([qe**2, qe**2, 1e-4, 1e-4])
-        init[len(init) - 16:] = P0.ravel(order="F")
+        if sl.n_x_obs == 5:  # the load torque estimate starts at the nominal load
+            T2_0 = float(loop.load.nominal)
+            init[len(init) - 30 + 4] = T2_0
+            P0 = np.diag([*np.diag(P0), max(abs(T2_0), 1.0) ** 2])
+        init[len(init) - P0.size:] = P0.ravel(order="F")
     params = {"controller": loop.controller.kind, "tracked output": loop.controller.output,
               "relative degree r": r, "error-dynamics gains [K0..K_{r-1}]": list(loop.controller.gains),
               "load knowledge": loop.load_knowledge, **options.summary(), **(parameters or {})}

@@ -35,6 +35,13 @@ stiffness ~1e8, its polynomial method is ill-conditioned). Conventions as python
 gain margin closest to 0 dB, the phase margin of smallest magnitude; the delay margin is the
 smallest ``(PM_i mod 360 deg) / omega_i`` over all gain crossovers [s] (0 when the loop is
 already unstable).
+
+Continuous time delay (``time_delay`` tau [s], continuous loops only; a sampled loop has its
+``delay`` in samples): ``delay_model='exact'`` multiplies the frequency response by
+``e^{-j omega tau}`` (margins exact; the closed-loop poles, which are infinitely many, are those
+of the loop with a Pade approximant of order :data:`POLES_PADE_ORDER`), ``'pade'`` puts
+``control.pade(tau, pade_order)`` in series with the loop (a rational model; margins and poles of
+that model).
 """
 
 from __future__ import annotations
@@ -48,7 +55,12 @@ import numpy as np
 from gearctl._validate import check_finite, check_int, check_positive
 from gearctl.errors import InputError
 
-__all__ = ["LoopMargins", "linear_loop", "loop_margins", "margins_of"]
+__all__ = ["DELAY_MODELS", "LoopMargins", "linear_loop", "loop_margins", "margins_of"]
+
+#: How a continuous time delay enters the margins (module docstring).
+DELAY_MODELS = ("exact", "pade")
+#: Order of the Pade approximant whose closed-loop poles stand for the exact delay's.
+POLES_PADE_ORDER = 10
 
 
 def _control() -> Any:
@@ -256,6 +268,8 @@ class LoopMargins:
     #: Every gain crossover [rad/s] and its phase margin [deg].
     all_crossovers: np.ndarray = field(default_factory=lambda: np.array([]), repr=False)
     all_phase_margins: np.ndarray = field(default_factory=lambda: np.array([]), repr=False)
+    #: A continuous time delay applied exactly, e^{-j omega tau}, outside ``loop_gain`` [s].
+    exact_delay: float = 0.0
 
     @property
     def sample_time(self) -> float | None:
@@ -297,13 +311,14 @@ class LoopMargins:
         if omega is None:
             omega = _default_grid(self.loop_gain)
         omega = np.asarray(omega, dtype=float)
-        return omega, _freq_response(self.loop_gain, omega)
+        return omega, _freq_response(self.loop_gain, omega, self.exact_delay)
 
     def sensitivity(self, omega: float) -> float:
         """|S(j omega)| = 1/|1 + L(j omega)| at ``omega`` [rad/s] (NaN above Nyquist)."""
         if self.sample_time and omega >= math.pi / self.sample_time:
             return math.nan
-        return float(1.0 / abs(1.0 + _freq_response(self.loop_gain, np.array([omega]))[0]))
+        return float(1.0 / abs(1.0 + _freq_response(self.loop_gain, np.array([omega]),
+                                                    self.exact_delay)[0]))
 
     def plot(self, kind: str = "bode", ax: Any = None) -> Any:
         """Bode (``kind='bode'``, two axes) or Nyquist figure; returns the figure."""
@@ -316,11 +331,14 @@ class LoopMargins:
         raise InputError(f"'kind' must be 'bode' or 'nyquist' (got {kind!r})")
 
 
-def _freq_response(sys: Any, omega: np.ndarray) -> np.ndarray:
-    """Exact L(j omega) (or L(e^{j omega Ts})) of a SISO StateSpace, batched solves."""
+def _freq_response(sys: Any, omega: np.ndarray, time_delay: float = 0.0) -> np.ndarray:
+    """Exact L(j omega) (or L(e^{j omega Ts})) of a SISO StateSpace, batched solves; times
+    e^{-j omega tau} with a ``time_delay`` tau [s]."""
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    if time_delay:
+        return _freq_response(sys, omega) * np.exp(-1j * omega * time_delay)
     A, B = np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float)
     C, D = np.asarray(sys.C, dtype=float), np.asarray(sys.D, dtype=float)
-    omega = np.atleast_1d(np.asarray(omega, dtype=float))
     if A.size == 0:
         return np.full(omega.shape, complex(D[0, 0]))
     s = np.exp(1j * omega * sys.dt) if sys.isdtime(strict=True) else 1j * omega
@@ -352,7 +370,8 @@ def _default_grid(sys: Any) -> np.ndarray:
 
 
 def margins_of(loop_gain: Any, info: dict[str, Any] | None = None,
-               omega: np.ndarray | None = None) -> LoopMargins:
+               omega: np.ndarray | None = None, time_delay: float = 0.0,
+               delay_model: str = "exact", pade_order: int = 5) -> LoopMargins:
     """Gain, phase, delay and stability margins of a SISO loop gain (module docstring).
 
     Parameters
@@ -364,25 +383,51 @@ def margins_of(loop_gain: Any, info: dict[str, Any] | None = None,
     omega : ndarray, optional
         Search grid [rad/s] (default: 400 points per decade from 1e-3 rad/s up to ten times the
         fastest open-loop pole, or to the Nyquist frequency).
+    time_delay : float
+        A continuous time delay tau in the loop [s] (>= 0; continuous loops only).
+    delay_model : str
+        'exact' (e^{-j omega tau}) or 'pade' (``control.pade(tau, pade_order)``); module docstring.
+    pade_order : int
+        Order of the Pade approximant, in [1, 20].
     """
+    from gearctl._validate import check_in
+
     ct = _control()
     L = ct.ss(loop_gain) if not isinstance(loop_gain, ct.StateSpace) else loop_gain
     if L.ninputs != 1 or L.noutputs != 1:
         raise InputError(f"'loop_gain' must be SISO (got {L.ninputs} inputs, {L.noutputs} outputs)")
-    grid = _default_grid(L) if omega is None else np.asarray(omega, dtype=float)
-    resp = _freq_response(L, grid)
+    tau = check_positive("time_delay", time_delay, "s", allow_zero=True)
+    check_in("delay_model", delay_model, DELAY_MODELS)
+    pade_order = check_int("pade_order", pade_order, minimum=1, maximum=20)
+    L_poles = L  # the model whose closed loop gives the poles
+    if tau and L.isdtime(strict=True):
+        raise InputError("'time_delay' is for continuous loops: a sampled loop takes its delay in "
+                         "samples ('delay')")
+    if tau and delay_model == "pade":
+        L = ct.series(ct.ss(ct.tf(*ct.pade(tau, pade_order))), L)
+        L_poles, tau = L, 0.0
+    elif tau:
+        L_poles = ct.series(ct.ss(ct.tf(*ct.pade(tau, POLES_PADE_ORDER))), L)
+    if omega is None:
+        grid = _default_grid(L)
+        if tau:  # resolve the delay's phase: >= 40 points per radian of it up to the grid's end
+            extra = np.linspace(grid[0], grid[-1], min(200_000, int(40 * grid[-1] * tau) + 2))
+            grid = np.union1d(grid, extra)
+    else:
+        grid = np.asarray(omega, dtype=float)
+    resp = _freq_response(L, grid, tau)
 
     def log_mag(w: float) -> float:
-        return float(np.log(np.abs(_freq_response(L, np.array([w]))[0])))
+        return float(np.log(np.abs(_freq_response(L, np.array([w]), tau)[0])))
 
     def imag(w: float) -> float:
-        return float(_freq_response(L, np.array([w]))[0].imag)
+        return float(_freq_response(L, np.array([w]), tau)[0].imag)
 
     wc = np.array(_brent_roots(log_mag, grid, np.log(np.abs(resp))))
     w180 = np.array([w for w in _brent_roots(imag, grid, resp.imag)
-                     if _freq_response(L, np.array([w]))[0].real < 0])
-    Lc = _freq_response(L, wc) if wc.size else np.array([])
-    L180 = _freq_response(L, w180) if w180.size else np.array([])
+                     if _freq_response(L, np.array([w]), tau)[0].real < 0])
+    Lc = _freq_response(L, wc, tau) if wc.size else np.array([])
+    L180 = _freq_response(L, w180, tau) if w180.size else np.array([])
     pm_all = np.remainder(np.degrees(np.angle(Lc)), 360.0) - 180.0
     gm_all = 1.0 / np.abs(L180) if L180.size else np.array([])
     if gm_all.size:
@@ -395,7 +440,7 @@ def margins_of(loop_gain: Any, info: dict[str, Any] | None = None,
         pm, wgc = float(pm_all[j]), float(wc[j])
     else:
         pm, wgc = math.inf, math.nan
-    cl = ct.feedback(L, 1)
+    cl = ct.feedback(L_poles, 1)
     Acl = np.asarray(cl.A)
     poles = np.sort_complex(np.linalg.eigvals(Acl)) if Acl.size else np.array([])
     discrete = L.isdtime(strict=True)
@@ -409,12 +454,17 @@ def margins_of(loop_gain: Any, info: dict[str, Any] | None = None,
     sm = float(np.min(np.abs(1.0 + resp)))
     info = dict(info or {})
     info.setdefault("sample_time_s", float(L.dt) if discrete else None)
+    if time_delay:
+        info.update(time_delay_s=float(time_delay), delay_model=delay_model,
+                    pade_order=pade_order if delay_model == "pade" else None)
     return LoopMargins(gm, pm, dm, wgc, wpc, sm, poles, L, info,
-                       all_crossovers=wc, all_phase_margins=pm_all)
+                       all_crossovers=wc, all_phase_margins=pm_all, exact_delay=tau)
 
 
 def loop_margins(config: Any, speed: float | None = None, sample_time: float | None = None,
-                 delay: int = 0, mesh_angle: Any = "averaged", n_angles: int = 32) -> LoopMargins:
+                 delay: int = 0, mesh_angle: Any = "averaged", n_angles: int = 32,
+                 time_delay: float = 0.0, delay_model: str = "exact",
+                 pade_order: int = 5) -> LoopMargins:
     """Margins of the law of ``config`` on its plant at a constant pinion speed.
 
     Parameters
@@ -431,6 +481,8 @@ def loop_margins(config: Any, speed: float | None = None, sample_time: float | N
         Module docstring.
     n_angles : int
         Angles per mesh period for 'averaged'.
+    time_delay, delay_model, pade_order :
+        A continuous time delay in a continuous loop (:func:`margins_of`).
 
     Returns
     -------
@@ -458,4 +510,4 @@ def loop_margins(config: Any, speed: float | None = None, sample_time: float | N
             "sample_time_s": sample_time, "delay_samples": delay,
             "load_torque_N_m": float(loop.load.nominal), "broken_at": "pinion torque T1",
             "mesh_frequency_rad_per_s": abs(float(speed)) * loop.plant.pair.pinion.teeth}
-    return margins_of(L, info)
+    return margins_of(L, info, time_delay=time_delay, delay_model=delay_model, pade_order=pade_order)

@@ -30,7 +30,8 @@ import numpy as np
 
 from gearctl.errors import InputError
 
-__all__ = ["DEFAULT_ACCEL_NOISE", "discrete_ekf", "measurement_matrix", "model_step", "noise_matrices"]
+__all__ = ["DEFAULT_ACCEL_NOISE", "augment_with_load", "discrete_ekf", "measurement_matrix", "model_step",
+           "noise_matrices"]
 
 #: Standard deviation of the acceleration disturbance the observers assume [rad/s^2].
 DEFAULT_ACCEL_NOISE = 200.0
@@ -81,6 +82,34 @@ def model_step(dynamics: Any, p_values: np.ndarray, load_index: int, sample_time
         k4 = dynamics(xs + h * k3, u, p)
         xs = xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function("observer_model_step", [x, u, T2], [xs], ["x", "u", "T2"], ["x_next"])
+
+
+def augment_with_load(step: Any, C: np.ndarray, Q: np.ndarray, sample_time: float,
+                      load_noise: float) -> tuple[Any, np.ndarray, np.ndarray]:
+    """The model with the load torque as a fifth state (a random walk).
+
+    ``x_a = [theta1, theta2, omega1, omega2, T2]``; ``x_a+ = [Phi(x, u, T2); T2]`` (the step's own
+    T2 input is ignored), C gains a zero column, Q the variance ``load_noise^2 Ts`` [N^2 m^2] of
+    the load's increment per sample.
+
+    Returns
+    -------
+    (step_a, C_a, Q_a)
+        ``step_a`` has the signature of ``step`` ((x_a, u, T2) -> x_a next).
+    """
+    import casadi as ca
+
+    n = int(step.size1_in(0))
+    xa = ca.SX.sym("xa", n + 1)
+    u = ca.SX.sym("u")
+    T2 = ca.SX.sym("T2")
+    nxt = ca.vertcat(step(xa[:n], u, xa[n]), xa[n])
+    step_a = ca.Function("observer_model_step_load", [xa, u, T2], [nxt], ["x", "u", "T2"], ["x_next"])
+    C_a = np.hstack([np.asarray(C, dtype=float), np.zeros((C.shape[0], 1))])
+    Q_a = np.zeros((n + 1, n + 1))
+    Q_a[:n, :n] = Q
+    Q_a[n, n] = load_noise**2 * sample_time
+    return step_a, C_a, Q_a
 
 
 def discrete_ekf(step: Any, C: np.ndarray, Q: np.ndarray, R: np.ndarray,

@@ -56,6 +56,12 @@ class DriveOptions:
         'ekf' (discrete extended Kalman filter from the CasADi model).
     seed : int
         Seed of the encoder noise [-].
+    estimate_load : bool
+        The observer also estimates the load torque T2 (a fifth state, random walk) and the law
+        uses that estimate instead of the load it is told (needs an observer).
+    load_noise : float
+        Intensity of the load's random walk in the observer's model [N*m/sqrt(s)]: the load's
+        variance grows by ``load_noise^2 Ts`` per sample.
     """
 
     sample_time: float
@@ -69,6 +75,8 @@ class DriveOptions:
     measure: str = "both"
     observer: str = "none"
     seed: int = 0
+    estimate_load: bool = False
+    load_noise: float = 30.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -90,6 +98,12 @@ class DriveOptions:
         check_in("measure", self.measure, MEASUREMENTS)
         check_in("observer", self.observer, OBSERVERS)
         set_(self, "seed", check_int("seed", self.seed, minimum=0))
+        if not isinstance(self.estimate_load, bool):
+            raise InputError(f"'estimate_load' must be true or false (got {self.estimate_load!r})")
+        set_(self, "load_noise", check_positive("load_noise", self.load_noise, "N*m/sqrt(s)"))
+        if self.estimate_load and self.observer == "none":
+            raise InputError("'estimate_load' needs an observer ('linear' or 'ekf'; got observer "
+                             "'none')")
 
     def evolve(self, **changes: Any) -> DriveOptions:
         """A validated copy with ``changes``."""
@@ -124,7 +138,9 @@ class DriveOptions:
                 "encoder_counts_per_rev": self.encoder_counts,
                 "encoder_noise_counts": self.encoder_noise_counts,
                 "speed_filter_bandwidth_Hz": self.speed_filter_bandwidth,
-                "measure": self.measure, "observer": self.observer, "seed": self.seed}
+                "measure": self.measure, "observer": self.observer, "seed": self.seed,
+                **({"estimate_load": True, "load_noise_N_m_per_sqrt_s": self.load_noise}
+                   if self.estimate_load else {})}
 
 
 def samples_per_step(sample_time: float, dt: float) -> int:

@@ -91,9 +91,16 @@ class SampledLoop:
     n_cont: int
 
     @property
+    def n_x_obs(self) -> int:
+        """States the observer estimates: 4 (the shafts), 5 with the load torque, or 0."""
+        if self.options.observer == "none":
+            return 0
+        return 5 if self.options.estimate_load else 4
+
+    @property
     def n_obs(self) -> int:
-        """Observer states in the accumulator: estimate (4) and covariance (16), or none."""
-        return 0 if self.options.observer == "none" else 20
+        """Observer states in the accumulator: estimate (n_x_obs) and its covariance (n_x_obs^2)."""
+        return self.n_x_obs + self.n_x_obs**2
 
     @property
     def n_z(self) -> int:
@@ -164,6 +171,8 @@ def observer_function(sl: SampledLoop) -> Any:
     step = obs.model_step(c.dynamics, c.p_values, c.load_index, o.sample_time)
     C = obs.measurement_matrix(o.measure)
     Q, R = obs.noise_matrices(o.sample_time, o.measure, o.encoder_step, o.encoder_noise_counts)
+    if o.estimate_load:
+        step, C, Q = obs.augment_with_load(step, C, Q, o.sample_time, o.load_noise)
     gain = None
     if o.observer == "linear":
         gain = _averaged_gain(sl, step, C, Q, R)
@@ -182,7 +191,8 @@ def _averaged_gain(sl: SampledLoop, step: Any, C: np.ndarray, Q: np.ndarray, R: 
     gains = []
     for th in (np.arange(8) + 0.5) * pair.mesh_period / 8:
         x = _operating_state(loop.plant, float(th), 0.0, T2)
-        x4 = np.array([x[idx[k]] for k in ("theta1", "theta2", "omega1", "omega2")])
+        x4 = np.array([x[idx[k]] for k in ("theta1", "theta2", "omega1", "omega2")]
+                      + ([T2] if sl.options.estimate_load else []))
         gains.append(steady_gain(step, x4, u_op, T2, C, Q, R)[0])
     return np.mean(gains, axis=0)
 
@@ -240,14 +250,18 @@ def controller_step_function(sl: SampledLoop) -> Any:
         th1r, th2r, w1m, w2m = th1m, th2m, w1f_new, w2f_new
     obs_new: list[Any] = []
     observer = observer_function(sl)
+    T2_law = ref[r + 1]
     if observer is not None:
-        xo, Po = state[io:io + 4], state[io + 4:]
+        nx = sl.n_x_obs
+        xo, Po = state[io:io + nx], state[io + nx:]
         y = meas[:1] if o.measure == "pinion" else meas[:2]
         x_post, P_post, _, _ = observer(xo, Po, u_last, ref[r + 1], y)
         obs_new = [x_post, P_post]
         th1m, th2m, w1m, w2m = (x_post[i] for i in range(4))
+        if o.estimate_load:
+            T2_law = x_post[4]  # the law acts on the estimated load
     pc = ca.SX(ca.DM(np.asarray(c.p_values, dtype=float)))
-    pc[c.load_index] = ref[r + 1]
+    pc[c.load_index] = T2_law
     xm = ca.vertcat(th1m, th2m, w1m, w2m)
     gains = ca.DM(np.asarray(c.gains, dtype=float))
     z_next: list[Any] = []
@@ -354,7 +368,7 @@ def _sample_function(sl: SampledLoop, q: int) -> Any:
     stored = ca.vertcat(tx_all[1:1 + n_p + N_AUX, :], T_start)
     law_rec = ca.vertcat(u_r, u_c, meas_m)
     if sl.n_obs:
-        law_rec = ca.vertcat(law_rec, d_n[nd + sl.n_z:nd + sl.n_z + 4])
+        law_rec = ca.vertcat(law_rec, d_n[nd + sl.n_z:nd + sl.n_z + sl.n_x_obs])
     return ca.Function("drive_sample", [accm, nm], [acc_next, stored, ext, law_rec])
 
 
@@ -450,7 +464,8 @@ class SampledResult:
     command: np.ndarray
     options: DriveOptions
     info: dict[str, Any] = field(default_factory=dict)
-    #: Observer estimates [theta1, theta2, omega1, omega2] after each sample's update, (4, n_k).
+    #: Observer estimates [theta1, theta2, omega1, omega2(, T2)] after each sample's update,
+    #: (4, n_k) or (5, n_k) with ``estimate_load``.
     estimates: np.ndarray | None = None
     #: What the controller read at each sample (``controller_step_function``'s ``meas``), (n_m, n_k).
     measurements: np.ndarray | None = None
@@ -471,15 +486,16 @@ class SampledResult:
         return np.vstack([*rows, T2])
 
     def estimation_error(self) -> np.ndarray | None:
-        """Estimate minus the true state at the sample instants, (4, n_k) (None: no observer).
+        """Estimate minus the true state at the sample instants, (4, n_k) (None: no observer);
+        with ``estimate_load`` a fifth row, the load torque's [N*m].
 
         Needs the result stored at least once per sample (it is: see ``simulate_sampled``).
         """
         if self.estimates is None:
             return None
         r = self.result
-        true = np.vstack([np.interp(self.sample_t, r.t, r.signals[k])
-                          for k in ("theta1", "theta2", "omega1", "omega2")])
+        names = ("theta1", "theta2", "omega1", "omega2", "load")[:self.estimates.shape[0]]
+        true = np.vstack([np.interp(self.sample_t, r.t, r.signals[k]) for k in names])
         return self.estimates - true
 
     def torque_spectrum(self, steady: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -533,7 +549,7 @@ class SampledResult:
 def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None = None,
                      dt: float | None = None, output_rate: float | None = None,
                      chunk_steps: int = 10_000, max_te: float = 0.1, max_speed: float = 1e5,
-                     desc: str = "simulate (sampled)", method: str = "rk4",
+                     desc: str = "simulate (sampled)", method: str | None = None,
                      rtol: float | None = None) -> SampledResult:
     """Run the sampled-data closed loop of ``config`` with the drive ``options``.
 
@@ -550,12 +566,13 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
         ``method='auto'`` ``dt`` is not used and one interval per sample is stored.
     chunk_steps : int
         RK4 steps per compiled call.
-    method : str
+    method : str, optional
         'rk4' (fixed step ``dt``, Ts a whole multiple of it) or 'auto' (adaptive DOPRI5 on each
         zero-order-hold segment, the sample instants and stiffness jumps as events; see
-        :mod:`gearctl.drive.adaptive`).
+        :mod:`gearctl.drive.adaptive`). Default: the config's ``method``, else 'rk4'.
     rtol : float, optional
-        Tolerance of 'auto' [-], in [1e-10, 1e-2] (default :data:`gearctl.defaults.RTOL`).
+        Tolerance of 'auto' [-], in [1e-10, 1e-2] (default: the config's, else
+        :data:`gearctl.defaults.RTOL`).
     max_te, max_speed : float
         Divergence thresholds [rad], [rad/s].
 
@@ -588,6 +605,10 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
 
     t_end = check_positive("t_end", t_end, "s")
     output_rate = check_positive("output_rate", output_rate, "Hz")
+    if method is None:
+        method = getattr(cfg, "method", None) or "rk4"
+        if rtol is None:
+            rtol = getattr(cfg, "rtol", None)
     check_in("method", method, ("rk4", "auto"))
     auto = method == "auto"
     if auto:
@@ -639,6 +660,10 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
     if sl.n_obs:
         x4 = [x0[idx[k]] for k in ("theta1", "theta2", "omega1", "omega2")]
         P0 = np.diag([max(qe, 1e-9) ** 2] * 2 + [1e-4, 1e-4])
+        if options.estimate_load:  # starts from the load the law is told, +-max(|T2|, 1 N*m)
+            T2_0 = float(loop.load.nominal)
+            x4.append(T2_0)
+            P0 = np.diag([*np.diag(P0), max(abs(T2_0), 1.0) ** 2])
         obs0 = [*x4, *P0.ravel(order="F")]
     z0 = x0[n_p:n_p + sl.n_z]
     acc = np.concatenate([[0.0], xc0, d0, z0, obs0, [min(Ts, 1e-6), 1e-4] if auto else []])
@@ -648,7 +673,7 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
     stored = np.empty((n_p + N_AUX + 1, n_store))
     ext = np.empty((2 * N_EXT + N_INT, n_store))
     n_m = n_measurements(options)
-    law = np.empty((2 + n_m + (4 if sl.n_obs else 0), n_chunks * n_chunk))
+    law = np.empty((2 + n_m + sl.n_x_obs, n_chunks * n_chunk))
     done = 0
     err: DivergenceError | None = None
     t_start = _time.perf_counter()
@@ -788,7 +813,7 @@ def _result(sl: SampledLoop, x0: np.ndarray, stored: np.ndarray, ext: np.ndarray
     top = float(np.max(np.abs(ref.pinion(t, 1)))) if t.size else 0.0
     k_t = np.arange(law.shape[1]) * o.sample_time
     n_m = n_measurements(o)
-    est = law[2 + n_m:6 + n_m] if sl.n_obs else None
+    est = law[2 + n_m:2 + n_m + sl.n_x_obs] if sl.n_obs else None
     return SampledResult(res, k_t, law[0], law[1], o,
                          {"mesh_frequency_Hz": pair.pinion.teeth * top / (2 * math.pi),
                           "sample_rate_Hz": 1.0 / o.sample_time}, est, law[2:2 + n_m],

@@ -443,6 +443,57 @@ def _drive(page: HtmlReport, results: Any) -> None:
                    + (" (--quick: a layout check, not results)" if d.quick else "")
                    + (" — interrupted: the finished rows only" if d.interrupted else "") + ".")
     page.raw(drive_table_html(d))
+    if getattr(d, "study", None):
+        _drive_study(page, d.study, results.out_dir)
+
+
+def drive_study_html(study: dict[str, Any]) -> str:
+    """The drive study's lowest-rate table (gearctl.drive.study.lowest_rates) as HTML."""
+    esc = _html.escape
+
+    def cell(e: dict[str, Any], name: str) -> str:
+        if name != "stable" and e["law"] == "baseline":
+            return "-"
+        lo, fail = e.get(f"{name}_lowest_Hz"), e.get(f"{name}_fails_at_Hz")
+        if lo is None:
+            return f"never (up to {_fmt(fail / 1e3, 'g')} kHz)" if fail else "never"
+        if fail is None:
+            return f"&le; {_fmt(lo / 1e3, 'g')} kHz (lowest tried)"
+        return f"({_fmt(fail / 1e3, '.4g')}, {_fmt(lo / 1e3, '.4g')}] kHz"
+
+    head = ("law", "delay [samples]", "stable from", "beats the sampled baseline from")
+    out = ['<table class="drive-study"><thead><tr>' + "".join(f"<th>{esc(h)}</th>" for h in head)
+           + "</tr></thead><tbody>"]
+    for e in study.get("table", []):
+        out.append(f"<tr><td>{esc(str(e['law']))}</td><td>{e['delay_samples']}</td>"
+                   f"<td>{cell(e, 'stable')}</td><td>{cell(e, 'beats_baseline')}</td></tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def _drive_study(page: HtmlReport, study: dict[str, Any], out_dir: Any) -> None:
+    page.heading("Drive study: the lowest sample rate of each law", 3)
+    if study.get("interrupted"):
+        page.paragraph("The drive study was interrupted (its finished points are cached).")
+        return
+    st = study.get("settings", {})
+    page.paragraph(
+        "Each law on the default pair and plant, case 1, the default run-up to 400 rad/s, motor "
+        "encoder only (" + str(study.get("grid", [{}])[0].get("counts", "")) + " counts/rev; the "
+        "baseline differentiates it through a 2 kHz low-pass, the model-based laws run on the EKF of "
+        f"their own model), no torque limit, {st.get('method', '')} integrator, "
+        f"{_fmt(st.get('t_end'), 'g')} s. "
+        "Stable: no divergence, final speed within 1 % of the reference, ripple below "
+        f"{_fmt(st.get('max_ripple'), 'g')} rad/s. Beats the baseline: stable and a lower gear-speed "
+        "ripple p2p than the sampled baseline at the same rate and delay. (a, b] = fails at a, "
+        "passes at b (bisection on whole microseconds between grid rates; monotonicity in the rate "
+        "between them is assumed)."
+        + (" --quick: a layout check, not results." if study.get("quick") else ""))
+    page.raw(drive_study_html(study))
+    png = Path(out_dir) / "drive_study.png" if out_dir is not None else None
+    if png is not None and png.is_file():
+        page.figure(png, "Gear-speed ripple p2p (steady window) against the sample rate; crosses: "
+                    "unstable points.")
 
 
 def _top_reference_speed(results: Any) -> float | None:

@@ -785,6 +785,9 @@ class DriveStageResult:
     t_end: float = math.nan
     interrupted: bool = False
     quick: bool = False
+    #: ``[drive_study]``: :func:`gearctl.drive.study.lowest_rates`'s result (grid, refine,
+    #: table, settings) plus ``"interrupted"``; None without the table.
+    study: dict[str, Any] | None = None
 
     @property
     def over_limit(self) -> list[str]:
@@ -796,7 +799,8 @@ class DriveStageResult:
         return {"rows": [r.summary() for r in self.rows], "options": dict(self.options),
                 "case": self.case, "dt_s": self.dt, "t_end_s": self.t_end,
                 "exceeds_torque_limit": self.over_limit, "interrupted": self.interrupted,
-                "quick": self.quick}
+                "quick": self.quick,
+                **({"study": self.study} if self.study is not None else {})}
 
 
 # =============================================================================================

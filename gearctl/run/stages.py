@@ -581,6 +581,40 @@ def _drive_row(law: str, observer: str, exc: Exception) -> DriveRow:
     return DriveRow(law, "failed", f"{name}: {exc}", name, observer)
 
 
+def _drive_study(run: Run, study_cfg: Any) -> dict[str, Any]:
+    """``[drive_study]``: the lowest rates of every law on the default plant (gearctl.drive.study),
+    cached per point; ``--quick``: 0.5 s horizon, the first two rates, no bisection (a layout
+    check). Writes ``drive_study.json`` and ``drive_study.png``; Ctrl-C returns what is known."""
+    from gearctl.drive.plot import study_figure
+    from gearctl.drive.study import StudySettings, format_table, lowest_rates
+
+    sc = study_cfg
+    quick = run.quick
+    st = StudySettings(0.5 if quick else sc.t_end, 0.1 if quick else 0.5, sc.method)
+    rates = tuple(sc.rates[:2]) if quick else tuple(sc.rates)
+    laws = tuple(run.config.controller.laws)
+    if "baseline" not in laws:
+        laws = ("baseline", *laws)  # the comparison needs it
+    run.say(f"      drive study: {len(laws)} laws x {len(rates)} rates x {len(sc.delays)} delays"
+            + (" (quick: a layout check)" if quick else ""))
+    try:
+        res = lowest_rates(laws, tuple(sc.delays), rates, sc.encoder_counts, sc.current_bandwidth, st,
+                           sc.workers, refine=sc.refine and not quick)
+    except KeyboardInterrupt:
+        run.note("drive study interrupted: its finished points are cached; rerun to complete it")
+        return {"interrupted": True, "table": [], "grid": [], "refine": [], "settings": {}}
+    res.update(interrupted=False, quick=quick, plant="default pair and plant (gearctl.drive.study)",
+               text=format_table(res["table"]))
+    run.note("the drive study runs the default pair and plant, case 1, motor encoder only, EKF for "
+             "the model-based laws, no torque limit (gearctl.drive.study), whatever [pair] says")
+    run.write_json("drive_study.json", res)
+    try:
+        run.track(study_figure(res, run.out_dir / "drive_study.png"))
+    except (OSError, ValueError, RuntimeError) as exc:  # a figure is not worth the stage
+        run.note(f"drive study figure not drawn: {type(exc).__name__}: {exc}")
+    return res
+
+
 def stage_drive(run: Run, geometry: GeometryResult, stiffness: StiffnessResult) -> DriveStageResult:
     """Load case 1 of every law in ``controller.laws`` through the sampled-data drive of
     ``[drive]`` (:func:`gearctl.drive.sampled.simulate_sampled`), RK4 at ``integrator.dt`` over
@@ -625,6 +659,10 @@ def stage_drive(run: Run, geometry: GeometryResult, stiffness: StiffnessResult) 
         run.say(f"      {law}: {row.status}{flag}{why}")
     result = DriveStageResult(rows, options.summary(), DRIVE_CASE, cfg.integrator.dt,
                               cfg.integrator.t_end, interrupted, run.quick)
+    if not interrupted and getattr(cfg, "drive_study", None) is not None:
+        result.study = _drive_study(run, cfg.drive_study)
+        result.interrupted = bool(result.study.get("interrupted"))
+        interrupted = result.interrupted
     run.write_json("drive.json", result.summary())
     if interrupted:
         raise StageInterrupted(result)

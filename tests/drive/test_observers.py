@@ -57,3 +57,39 @@ def test_observer_on_a_noisy_motor_encoder(loops, observer):
     assert np.sqrt(np.mean(te_err**2)) < 0.2 * static_te  # the mesh deflection, never measured
     torque = r.result.signals["torque"]
     assert np.std(torque[torque.size // 2:]) < 1.0  # N*m
+
+
+def test_load_torque_as_an_observer_state_converges_to_the_true_step(loops, monkeypatch):
+    """EKF with T2 as a random-walk state, motor encoder only (131072 counts, 0.5 count RMS noise),
+    20 kHz; the true load steps 20 -> 25 N*m at 5 ms while the law is told 20 N*m. The estimate
+    sits at 20 before the step and at 25 after it (mean error < 0.2 N*m, measured 0.018), and the
+    law acts on it. (Evaluated in CasADi's VM: the same Function, without the 30 s compile.)"""
+    import gearctl.sim.integrate as integ
+    from gearctl.sim.closed_loop import build_closed_loop
+    from gearctl.sim.loads import table_load
+
+    monkeypatch.setattr(integ, "compile_casadi", lambda f: f)
+    L = loops["pinion"]
+    load = table_load([0.0, 0.005, 0.0051, 1.0], [20.0, 20.0, 25.0, 25.0], nominal=20.0)
+    loop = build_closed_loop(L.plant, L.controller, L.reference, load, "nominal", x0=L.x0)
+    o = DriveOptions(5e-5, 0, encoder_counts=131072, encoder_noise_counts=0.5, measure="pinion",
+                     observer="ekf", seed=3, estimate_load=True)
+    r = simulate_sampled(loop, o, t_end=0.025, dt=1e-6, output_rate=2e4)
+    t, T2_hat = r.sample_t, r.estimates[4]
+    before, after = (t > 0.002) & (t < 0.005), t > 0.015
+    assert abs(np.mean(T2_hat[before]) - 20.0) < 0.2
+    assert abs(np.mean(T2_hat[after]) - 25.0) < 0.2
+    err = r.estimation_error()[4]
+    assert np.sqrt(np.mean(err[after] ** 2)) < 1.0  # N*m, noise of the estimate (measured 0.26)
+    # the law used the estimate: its torque rose by the step times r_b1/r_b2 (not stayed at 20's)
+    pair = loop.plant.pair
+    torque = r.requested_torque
+    rise = np.mean(torque[after]) - np.mean(torque[before])
+    assert rise == pytest.approx(5.0 * pair.pinion.base_radius / pair.gear.base_radius, rel=0.1)
+
+
+def test_estimate_load_needs_an_observer():
+    from gearctl.errors import InputError
+
+    with pytest.raises(InputError, match="'estimate_load' needs an observer"):
+        DriveOptions(1e-4, estimate_load=True)
