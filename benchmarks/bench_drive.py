@@ -10,7 +10,11 @@ instants and stiffness jumps as events, rtol 1e-6). The laws run are the baselin
 the thesis' pinion law without delay (at 10 kHz the gear law diverges, and the pinion law too
 with one sample of delay: see ``gearctl margins``).
 
-Usage: ``python benchmarks/bench_drive.py [--quick]`` (quick: 0.2 s instead of 3 s).
+The continuous loop runs with both integrators too (RK4 at 1 us and the adaptive DOPRI5 at its
+default rtol), so each sampled path is compared with its continuous counterpart.
+
+Usage: ``python benchmarks/bench_drive.py [--quick]`` (quick: 0.2 s instead of 3 s, the baseline
+only).
 """
 
 from __future__ import annotations
@@ -35,7 +39,8 @@ def main() -> int:
     t_end = 0.2 if args.quick else 3.0
     print(f"horizon {t_end:g} s, RK4 dt = 1e-6 s ({t_end / 1e-6:,.0f} steps); machine shared, "
           "wall times are upper bounds")
-    for law, delay in (("baseline", 1), ("pinion", 0)):
+    runs = (("baseline", 1),) if args.quick else (("baseline", 1), ("pinion", 0))
+    for law, delay in runs:
         cfg = scenario(case=1, controller=law, t_end=t_end, load_knowledge="nominal",
                        output_rate=20000)
         loop = build_loop(cfg)
@@ -44,7 +49,12 @@ def main() -> int:
         cont = integrate(loop, t_end=t_end, dt=1e-6, output_rate=20000)
         t_cont = time.perf_counter() - t0
         opts = DriveOptions(1e-4, delay, torque_limit=30.0, current_bandwidth=2000.0)
-        line = [f"{law:8s} continuous rk4 {t_cont:7.3f} s ({cont.steps / t_cont / 1e6:5.2f} M steps/s)"]
+        integrate(loop, t_end=min(t_end, 0.01), method="auto", output_rate=20000)  # compile + warm
+        t0 = time.perf_counter()
+        cont_a = integrate(loop, t_end=t_end, method="auto", output_rate=20000)
+        t_cont_a = time.perf_counter() - t0
+        line = [f"{law:8s} continuous rk4 {t_cont:7.3f} s ({cont.steps / t_cont / 1e6:5.2f} M steps/s), "
+                f"continuous auto {t_cont_a:7.3f} s ({cont_a.steps} steps)"]
         summ = {}
         for method in ("rk4", "auto"):
             first = simulate_sampled(loop, opts, t_end=min(t_end, 0.01), dt=1e-6, output_rate=20000,
@@ -58,7 +68,8 @@ def main() -> int:
                         f"{info['wall_time_s']:.3f} s integrating, {info['steps']} steps "
                         f"({info['rejected_steps']} rejected), "
                         f"compile {first.result.info['compile_time_s']:.2f} s "
-                        f"-> whole call {t_cont / t_samp:.2f}x the continuous loop's speed")
+                        f"-> whole call {t_cont / t_samp:.2f}x the continuous rk4 loop's speed, "
+                        f"{t_cont_a / t_samp:.2f}x the continuous auto loop's")
         a, b = summ["rk4"], summ["auto"]
         line.append(f"  agreement: ripple p2p {a['gear_speed_ripple_p2p_rad_per_s']:.6g} (rk4) vs "
                     f"{b['gear_speed_ripple_p2p_rad_per_s']:.6g} (auto) rad/s; final pinion speed "
