@@ -3,7 +3,10 @@
 :mod:`~gearctl.drive.options` (:class:`DriveOptions`: sample time, delay, actuator, sensors),
 :mod:`~gearctl.drive.iosys` (plant, law, reference and load as python-control systems),
 :mod:`~gearctl.drive.margins` (loop margins, continuous and sampled),
-:mod:`~gearctl.drive.sampled` (the sampled-data closed loop, compiled),
+:mod:`~gearctl.drive.sampled` (the sampled-data closed loop, compiled; RK4 or, in
+:mod:`~gearctl.drive.adaptive`, DOPRI5 with the sample instants as events),
+:mod:`~gearctl.drive.observers` (EKF and constant-gain observers, optionally with the load torque),
+:mod:`~gearctl.drive.study` (stability and ripple over the drive's parameters, lowest rates),
 :mod:`~gearctl.drive.cli` (the flags ``gearctl simulate`` shares). Heavy imports are lazy.
 """
 

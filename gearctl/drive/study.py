@@ -36,8 +36,8 @@ from typing import Any
 
 from gearctl.errors import DivergenceError
 
-__all__ = ["RATES_HZ", "STUDY_VERSION", "StudyPoint", "StudySettings", "grid_study", "lowest_rates",
-           "run_points", "sample_rate_study"]
+__all__ = ["RATES_HZ", "STUDY_VERSION", "StudyPoint", "StudySettings", "format_table", "grid_study",
+           "lowest_rates", "run_points", "sample_rate_study"]
 
 #: Coarse grid of sample rates [Hz] (each a whole number of microseconds).
 RATES_HZ = (5e3, 10e3, 20e3, 40e3, 50e3, 100e3, 200e3)

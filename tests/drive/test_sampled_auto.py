@@ -13,8 +13,16 @@ from tests.drive.conftest import smooth_start_config
 from tests.drive.test_sampled import rigid_loop
 
 
+@pytest.fixture
+def vm(monkeypatch):
+    """Run the chunk in CasADi's VM (the same Function, no compile): for the small rigid loop."""
+    import gearctl.sim.integrate as integ
+
+    monkeypatch.setattr(integ, "compile_casadi", lambda f: f)
+
+
 @pytest.mark.parametrize("delay", [0, 1])
-def test_auto_keeps_the_discrete_closed_loop_poles(default_pair, delay):
+def test_auto_keeps_the_discrete_closed_loop_poles(default_pair, delay, vm):
     """DOPRI5 is exact on a double integrator with a held torque (the segment end is an event, so
     no step straddles a jump of the torque): the sampled error obeys the recurrence of the
     characteristic polynomial z^N (z-1)^2 + a (z-1) + b of the ZOH + delay loop to round-off."""
@@ -58,8 +66,8 @@ def test_auto_agrees_with_the_rk4_sampled_loop():
     assert rb.info["steps"] < 0.1 * ra.info["steps"]  # it did adapt (RK4: 6000 steps)
 
 
-def test_auto_ctrl_c_is_interrupted_with_the_finished_part(monkeypatch):
-    cfg = smooth_start_config("baseline", 0.03, output_rate=10000, load_knowledge="nominal")
+def test_auto_ctrl_c_is_interrupted_with_the_finished_part(default_pair, monkeypatch, vm):
+    loop = rigid_loop(default_pair, 4000.0, 4e6)
 
     def first_then_ctrl_c(it, **kwargs):
         it = iter(it)
@@ -68,9 +76,9 @@ def test_auto_ctrl_c_is_interrupted_with_the_finished_part(monkeypatch):
 
     monkeypatch.setattr(sampled_mod, "progress", first_then_ctrl_c)
     with pytest.raises(Interrupted) as info:
-        simulate_sampled(cfg, DriveOptions(1e-4, 0), method="auto")
+        simulate_sampled(loop, DriveOptions(1e-4, 0), t_end=0.03, output_rate=1e4, method="auto")
     part = info.value.partial
-    assert 0 < part.result.t[-1] < 0.03  # the first chunk (10 ms) was kept, not the horizon
+    assert part.result.t[-1] == pytest.approx(0.01)  # the first chunk (10 ms) kept, not the horizon
 
 
 def test_auto_refuses_a_bad_method_and_rtol(loops):
