@@ -67,3 +67,39 @@ def test_drive_study_table_is_validated(tmp_path):
         load_config(p)
     p.write_text('[drive]\nsample_time = "100us"\n[drive_study]\nrates = ["10kHz", "20kHz"]\n')
     assert load_config(p).drive_study.rates == (1e4, 2e4)
+
+
+def test_run_stage_study_writes_json_figure_and_report(monkeypatch, tmp_path):
+    """The drive stage's [drive_study] hook (gearctl.run.stages._drive_study) and the report's
+    drive-study section, on the synthetic plant above."""
+    import json
+    import types
+
+    from gearctl.config import load_config_text
+    from gearctl.report.html import HtmlReport
+    from gearctl.report.run_report import _drive_study, drive_study_html
+    from gearctl.run.stages import _drive_study as stage_study
+
+    monkeypatch.setattr(study, "_run_point", fake_point)
+    cfg = load_config_text('[controller]\nlaws = ["gear"]\n[drive]\nsample_time = "100us"\n'
+                           '[drive_study]\nrates = ["5kHz", "10kHz", "20kHz", "40kHz", "50kHz", '
+                           '"100kHz", "200kHz"]\ndelays = [0]\n')
+    written, notes = {}, []
+
+    def write_json(name, obj):
+        written[name] = json.loads(json.dumps(obj, default=str))
+        return tmp_path / name
+
+    run = types.SimpleNamespace(quick=False, config=cfg, out_dir=tmp_path, say=lambda s: None,
+                                note=notes.append, write_json=write_json, track=lambda p: p)
+    res = stage_study(run, cfg.drive_study)
+    gear = next(e for e in res["table"] if e["law"] == "gear")
+    assert gear["beats_baseline_lowest_Hz"] == pytest.approx(1e6 / 14)  # the baseline was added
+    assert "drive_study.json" in written and (tmp_path / "drive_study.png").stat().st_size > 5000
+    assert any("default pair and plant" in n for n in notes)
+    html = drive_study_html(res)
+    assert "(66.67, 71.43] kHz" in html and "(47.62, 50] kHz" in html
+    page = HtmlReport("t")
+    _drive_study(page, res, tmp_path)
+    text = page.to_html()
+    assert "lowest sample rate" in text and "<img" in text
