@@ -91,9 +91,16 @@ class SampledLoop:
     n_cont: int
 
     @property
+    def n_x_obs(self) -> int:
+        """States the observer estimates: 4 (the shafts), 5 with the load torque, or 0."""
+        if self.options.observer == "none":
+            return 0
+        return 5 if self.options.estimate_load else 4
+
+    @property
     def n_obs(self) -> int:
-        """Observer states in the accumulator: estimate (4) and covariance (16), or none."""
-        return 0 if self.options.observer == "none" else 20
+        """Observer states in the accumulator: estimate (n_x_obs) and its covariance (n_x_obs^2)."""
+        return self.n_x_obs + self.n_x_obs**2
 
     @property
     def n_z(self) -> int:
@@ -164,6 +171,8 @@ def observer_function(sl: SampledLoop) -> Any:
     step = obs.model_step(c.dynamics, c.p_values, c.load_index, o.sample_time)
     C = obs.measurement_matrix(o.measure)
     Q, R = obs.noise_matrices(o.sample_time, o.measure, o.encoder_step, o.encoder_noise_counts)
+    if o.estimate_load:
+        step, C, Q = obs.augment_with_load(step, C, Q, o.sample_time, o.load_noise)
     gain = None
     if o.observer == "linear":
         gain = _averaged_gain(sl, step, C, Q, R)
@@ -182,7 +191,8 @@ def _averaged_gain(sl: SampledLoop, step: Any, C: np.ndarray, Q: np.ndarray, R: 
     gains = []
     for th in (np.arange(8) + 0.5) * pair.mesh_period / 8:
         x = _operating_state(loop.plant, float(th), 0.0, T2)
-        x4 = np.array([x[idx[k]] for k in ("theta1", "theta2", "omega1", "omega2")])
+        x4 = np.array([x[idx[k]] for k in ("theta1", "theta2", "omega1", "omega2")]
+                      + ([T2] if sl.options.estimate_load else []))
         gains.append(steady_gain(step, x4, u_op, T2, C, Q, R)[0])
     return np.mean(gains, axis=0)
 
@@ -240,14 +250,18 @@ def controller_step_function(sl: SampledLoop) -> Any:
         th1r, th2r, w1m, w2m = th1m, th2m, w1f_new, w2f_new
     obs_new: list[Any] = []
     observer = observer_function(sl)
+    T2_law = ref[r + 1]
     if observer is not None:
-        xo, Po = state[io:io + 4], state[io + 4:]
+        nx = sl.n_x_obs
+        xo, Po = state[io:io + nx], state[io + nx:]
         y = meas[:1] if o.measure == "pinion" else meas[:2]
         x_post, P_post, _, _ = observer(xo, Po, u_last, ref[r + 1], y)
         obs_new = [x_post, P_post]
         th1m, th2m, w1m, w2m = (x_post[i] for i in range(4))
+        if o.estimate_load:
+            T2_law = x_post[4]  # the law acts on the estimated load
     pc = ca.SX(ca.DM(np.asarray(c.p_values, dtype=float)))
-    pc[c.load_index] = ref[r + 1]
+    pc[c.load_index] = T2_law
     xm = ca.vertcat(th1m, th2m, w1m, w2m)
     gains = ca.DM(np.asarray(c.gains, dtype=float))
     z_next: list[Any] = []
@@ -312,11 +326,10 @@ def _sample_function(sl: SampledLoop, q: int) -> Any:
     """Function (acc, noise) -> (acc_next, stored (n_p+3, q), stats (2*N_EXT+N_INT, q), law)."""
     import casadi as ca
 
-    loop, o = sl.loop, sl.options
+    loop = sl.loop
     plant = loop.plant
     n_p, n_c = plant.n_states, sl.n_cont
-    idx = plant.index
-    Ts, dt = o.sample_time, sl.dt
+    dt = sl.dt
     m = sl.n_sub // q
     rhs = _continuous_rhs(sl)
 
@@ -343,12 +356,38 @@ def _sample_function(sl: SampledLoop, q: int) -> Any:
                            [out[:1 + n_c], out[1 + n_c:], y0[2]])
     inner = interval.mapaccum("drive_intervals", q, 1, {})
 
-    # ---- the sample instant (SX: sensors, law, limits)
+    instant = _instant_function(sl)
+
+    accm = ca.MX.sym("acc", sl.n_acc)
+    nm = ca.MX.sym("noise", 2)
+    u_c, d_n, u_r, meas_m = instant(accm, nm)
+    nd = len(DISCRETE_STATES)
+    tx_all, ext, T_start = inner(accm[:1 + n_c], ca.repmat(u_c, 1, q))
+    tx_end = tx_all[:, -1]
+    acc_next = ca.vertcat(tx_end, d_n)
+    stored = ca.vertcat(tx_all[1:1 + n_p + N_AUX, :], T_start)
+    law_rec = ca.vertcat(u_r, u_c, meas_m)
+    if sl.n_obs:
+        law_rec = ca.vertcat(law_rec, d_n[nd + sl.n_z:nd + sl.n_z + sl.n_x_obs])
+    return ca.Function("drive_sample", [accm, nm], [acc_next, stored, ext, law_rec])
+
+
+def _instant_function(sl: SampledLoop) -> Any:
+    """Function (acc, noise) -> (u_cmd, controller state next, u_req, meas): the sample instant.
+
+    ``acc`` = [t_k; continuous states; controller state] (the first ``n_acc`` entries of the
+    accumulator), ``noise`` = encoder noise of the two shafts [counts].
+    """
+    import casadi as ca
+
+    loop, o = sl.loop, sl.options
+    plant = loop.plant
+    n_p, n_c = plant.n_states, sl.n_cont
+    idx = plant.index
     acc = ca.SX.sym("acc", sl.n_acc)
     noise = ca.SX.sym("noise", 2)
     tk = acc[0]
     xk = acc[1:1 + n_p]
-    nd = len(DISCRETE_STATES)
     th1, th2 = xk[idx["theta1"]], xk[idx["theta2"]]
     if o.encoder_counts is None:
         meas = ca.vertcat(th1, th2, xk[idx["omega1"]], xk[idx["omega2"]])
@@ -361,21 +400,7 @@ def _sample_function(sl: SampledLoop, q: int) -> Any:
                      _load_hat(sl, tk))
     d_new, out = controller_step_function(sl)(acc[1 + n_c:], meas, ref)
     u_cmd, u_req = out[0], out[1]
-    instant = ca.Function("drive_instant", [acc, noise], [u_cmd, d_new, u_req, meas])
-    del xk, Ts
-
-    accm = ca.MX.sym("acc", sl.n_acc)
-    nm = ca.MX.sym("noise", 2)
-    u_c, d_n, u_r, meas_m = instant(accm, nm)
-    nd = len(DISCRETE_STATES)
-    tx_all, ext, T_start = inner(accm[:1 + n_c], ca.repmat(u_c, 1, q))
-    tx_end = tx_all[:, -1]
-    acc_next = ca.vertcat(tx_end, d_n)
-    stored = ca.vertcat(tx_all[1:1 + n_p + N_AUX, :], T_start)
-    law_rec = ca.vertcat(u_r, u_c, meas_m)
-    if sl.n_obs:
-        law_rec = ca.vertcat(law_rec, d_n[nd + sl.n_z:nd + sl.n_z + 4])
-    return ca.Function("drive_sample", [accm, nm], [acc_next, stored, ext, law_rec])
+    return ca.Function("drive_instant", [acc, noise], [u_cmd, d_new, u_req, meas])
 
 
 def _chunk_function(sl: SampledLoop, q: int, n_samples: int) -> Any:
@@ -439,7 +464,8 @@ class SampledResult:
     command: np.ndarray
     options: DriveOptions
     info: dict[str, Any] = field(default_factory=dict)
-    #: Observer estimates [theta1, theta2, omega1, omega2] after each sample's update, (4, n_k).
+    #: Observer estimates [theta1, theta2, omega1, omega2(, T2)] after each sample's update,
+    #: (4, n_k) or (5, n_k) with ``estimate_load``.
     estimates: np.ndarray | None = None
     #: What the controller read at each sample (``controller_step_function``'s ``meas``), (n_m, n_k).
     measurements: np.ndarray | None = None
@@ -460,15 +486,16 @@ class SampledResult:
         return np.vstack([*rows, T2])
 
     def estimation_error(self) -> np.ndarray | None:
-        """Estimate minus the true state at the sample instants, (4, n_k) (None: no observer).
+        """Estimate minus the true state at the sample instants, (4, n_k) (None: no observer);
+        with ``estimate_load`` a fifth row, the load torque's [N*m].
 
         Needs the result stored at least once per sample (it is: see ``simulate_sampled``).
         """
         if self.estimates is None:
             return None
         r = self.result
-        true = np.vstack([np.interp(self.sample_t, r.t, r.signals[k])
-                          for k in ("theta1", "theta2", "omega1", "omega2")])
+        names = ("theta1", "theta2", "omega1", "omega2", "load")[:self.estimates.shape[0]]
+        true = np.vstack([np.interp(self.sample_t, r.t, r.signals[k]) for k in names])
         return self.estimates - true
 
     def torque_spectrum(self, steady: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -522,7 +549,8 @@ class SampledResult:
 def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None = None,
                      dt: float | None = None, output_rate: float | None = None,
                      chunk_steps: int = 10_000, max_te: float = 0.1, max_speed: float = 1e5,
-                     desc: str = "simulate (sampled)") -> SampledResult:
+                     desc: str = "simulate (sampled)", method: str | None = None,
+                     rtol: float | None = None) -> SampledResult:
     """Run the sampled-data closed loop of ``config`` with the drive ``options``.
 
     Parameters
@@ -534,9 +562,17 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
         Sample time, delay, actuator and sensors.
     t_end, dt, output_rate : float, optional
         Horizon [s], RK4 step [s], storage rate [Hz] (rounded so that a sample holds a whole
-        number of stored intervals; at most one stored interval per sample below 1/Ts).
+        number of stored intervals; at most one stored interval per sample below 1/Ts). With
+        ``method='auto'`` ``dt`` is not used and one interval per sample is stored.
     chunk_steps : int
         RK4 steps per compiled call.
+    method : str, optional
+        'rk4' (fixed step ``dt``, Ts a whole multiple of it) or 'auto' (adaptive DOPRI5 on each
+        zero-order-hold segment, the sample instants and stiffness jumps as events; see
+        :mod:`gearctl.drive.adaptive`). Default: the config's ``method``, else 'rk4'.
+    rtol : float, optional
+        Tolerance of 'auto' [-], in [1e-10, 1e-2] (default: the config's, else
+        :data:`gearctl.defaults.RTOL`).
     max_te, max_speed : float
         Divergence thresholds [rad], [rad/s].
 
@@ -565,10 +601,22 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
     if output_rate is None:  # the mesh-resolving default of gearctl.defaults
         top = float(np.max(np.abs(loop.reference.pinion(np.linspace(0.0, t_end, 201), 1))))
         output_rate = defaults.default_output_rate(loop.plant.pair.pinion.teeth, max(top, 1.0))
-    from gearctl._validate import check_positive
+    from gearctl._validate import check_in, check_positive, check_range
 
     t_end = check_positive("t_end", t_end, "s")
     output_rate = check_positive("output_rate", output_rate, "Hz")
+    if method is None:
+        method = getattr(cfg, "method", None) or "rk4"
+        if rtol is None:
+            rtol = getattr(cfg, "rtol", None)
+    check_in("method", method, ("rk4", "auto"))
+    auto = method == "auto"
+    if auto:
+        from gearctl.drive import adaptive
+        from gearctl.sim.integrate import RTOL_RANGE
+
+        rtol = check_range("rtol", defaults.RTOL if rtol is None else rtol, *RTOL_RANGE)
+        dt = options.sample_time  # no fixed step: one segment per sample
     sl = build_sampled_loop(loop, options, dt)
     Ts = options.sample_time
     q = max(1, min(sl.n_sub, round(Ts * output_rate)))
@@ -576,9 +624,20 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
         q -= 1
     n_total = max(1, math.ceil(t_end / Ts - 1e-9))
     n_chunk = max(1, min(n_total, round(chunk_steps / sl.n_sub)))
+    if auto:
+        n_chunk = max(1, min(n_total, round(0.01 / Ts)))  # ~10 ms of samples per call
+        n_att = n_att0 = adaptive.initial_attempts(Ts)
+        n_att_max = n_att
+        h_max = min(Ts, 1e-4)
     n_chunks = math.ceil(n_total / n_chunk)
     t0c = _time.perf_counter()
-    chunk = _chunk_function(sl, q, n_chunk)
+
+    def compiled_chunk() -> Any:
+        if auto:
+            return adaptive.dopri_chunk_function(sl, n_chunk, n_att, rtol, h_max)
+        return _chunk_function(sl, q, n_chunk)
+
+    chunk = compiled_chunk()
     compile_time = _time.perf_counter() - t0c
 
     plant = loop.plant
@@ -601,15 +660,20 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
     if sl.n_obs:
         x4 = [x0[idx[k]] for k in ("theta1", "theta2", "omega1", "omega2")]
         P0 = np.diag([max(qe, 1e-9) ** 2] * 2 + [1e-4, 1e-4])
+        if options.estimate_load:  # starts from the load the law is told, +-max(|T2|, 1 N*m)
+            T2_0 = float(loop.load.nominal)
+            x4.append(T2_0)
+            P0 = np.diag([*np.diag(P0), max(abs(T2_0), 1.0) ** 2])
         obs0 = [*x4, *P0.ravel(order="F")]
     z0 = x0[n_p:n_p + sl.n_z]
-    acc = np.concatenate([[0.0], xc0, d0, z0, obs0])
+    acc = np.concatenate([[0.0], xc0, d0, z0, obs0, [min(Ts, 1e-6), 1e-4] if auto else []])
     acc0 = acc.copy()
+    accepted = rejected = 0
     n_store = n_chunks * n_chunk * q
     stored = np.empty((n_p + N_AUX + 1, n_store))
     ext = np.empty((2 * N_EXT + N_INT, n_store))
     n_m = n_measurements(options)
-    law = np.empty((2 + n_m + (4 if sl.n_obs else 0), n_chunks * n_chunk))
+    law = np.empty((2 + n_m + sl.n_x_obs, n_chunks * n_chunk))
     done = 0
     err: DivergenceError | None = None
     t_start = _time.perf_counter()
@@ -619,7 +683,28 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
             acc[0] = c * n_chunk * Ts
             noise = (rng.normal(0.0, options.encoder_noise_counts, size=(n_chunk, 2)).T
                      if options.encoder_noise_counts > 0 else np.zeros((2, n_chunk)))
-            acc_end, st, ex, lw = (np.asarray(v) for v in chunk(acc, noise))
+            if auto:
+                n_att = n_att0  # each chunk starts from the base budget
+                chunk = compiled_chunk()
+                while True:
+                    acc_end, st, ex, lw, extra = (np.asarray(v) for v in chunk(acc, noise))
+                    if np.all(extra[0] > 0.5) or not np.all(np.isfinite(acc_end)):
+                        break
+                    n_att *= 2  # a segment needed more attempts: recompute with twice the budget
+                    if n_att > 4096:
+                        from gearctl.errors import SolverError
+
+                        raise SolverError(f"the adaptive sampled loop needs more than 4096 steps per "
+                                          f"sample near t = {acc[0]:.6g} s; rtol = {rtol:g} cannot be "
+                                          "met there: use a looser 'rtol' or method 'rk4'")
+                    t1c = _time.perf_counter()
+                    chunk = compiled_chunk()
+                    compile_time += _time.perf_counter() - t1c
+                n_att_max = max(n_att_max, n_att)
+                accepted += int(extra[1].sum())
+                rejected += int(extra[2].sum())
+            else:
+                acc_end, st, ex, lw = (np.asarray(v) for v in chunk(acc, noise))
             sl_s = slice(c * n_chunk * q, (c + 1) * n_chunk * q)
             stored[:, sl_s], ext[:, sl_s] = st, ex
             law[:, c * n_chunk:(c + 1) * n_chunk] = lw
@@ -641,9 +726,12 @@ def simulate_sampled(config: Any, options: DriveOptions, *, t_end: float | None 
         interrupted = True
     wall = _time.perf_counter() - t_start
     n_keep = min(done, n_total * q)
+    timing = dict(wall_time_s=wall, compile_time_s=compile_time, steps=n_keep * (sl.n_sub // q))
+    if auto:
+        timing.update(steps=accepted, rejected_steps=rejected, method="auto+zoh", rtol=rtol,
+                      attempts_per_sample=n_att_max)
     out = _result(sl, x0, stored[:, :n_keep], ext[:, :n_keep], law[:, :n_keep // q], q, u0, cfg,
-                  dict(wall_time_s=wall, compile_time_s=compile_time, steps=n_keep * (sl.n_sub // q)),
-                  acc0[1 + sl.n_cont:])
+                  timing, acc0[1 + sl.n_cont:sl.n_acc])
     if err is not None:
         err.partial = out
         raise err
@@ -699,14 +787,19 @@ def _result(sl: SampledLoop, x0: np.ndarray, stored: np.ndarray, ext: np.ndarray
     settling = cfg.settling if cfg is not None else 1.0
     info = {
         "label": (cfg.label if cfg is not None else "") + f", sampled at {o.sample_time:g} s",
-        "steps": int(timing["steps"]), "rejected_steps": 0, "wall_time_s": timing["wall_time_s"],
+        "steps": int(timing["steps"]), "rejected_steps": int(timing.get("rejected_steps", 0)),
+        "wall_time_s": timing["wall_time_s"],
         "compile_time_s": timing["compile_time_s"],
         "steps_per_s": timing["steps"] / timing["wall_time_s"] if timing["wall_time_s"] > 0 else math.nan,
-        "method": "rk4+zoh", "dt_s": sl.dt, "t_end_s": float(t[-1]), "output_rate_Hz": 1.0 / h,
+        "method": timing.get("method", "rk4+zoh"),
+        "dt_s": sl.dt if "rtol" not in timing else math.nan,
+        "t_end_s": float(t[-1]), "output_rate_Hz": 1.0 / h,
         "interrupted": False, "steady_start_s": float(ref.profile.end_of_motion_change) + settling,
         "ripple_window_s": 0.01, "static_mesh_force_N": nominal / pair.gear.base_radius,
         "rb1_m": pair.pinion.base_radius, "rb2_m": pair.gear.base_radius,
     }
+    if "rtol" in timing:
+        info.update(rtol=timing["rtol"], attempts_per_sample=timing["attempts_per_sample"])
     if cfg is not None:
         info["config"] = cfg.summary()
     fc, zeta = _ripple_filter()
@@ -720,7 +813,7 @@ def _result(sl: SampledLoop, x0: np.ndarray, stored: np.ndarray, ext: np.ndarray
     top = float(np.max(np.abs(ref.pinion(t, 1)))) if t.size else 0.0
     k_t = np.arange(law.shape[1]) * o.sample_time
     n_m = n_measurements(o)
-    est = law[2 + n_m:6 + n_m] if sl.n_obs else None
+    est = law[2 + n_m:2 + n_m + sl.n_x_obs] if sl.n_obs else None
     return SampledResult(res, k_t, law[0], law[1], o,
                          {"mesh_frequency_Hz": pair.pinion.teeth * top / (2 * math.pi),
                           "sample_rate_Hz": 1.0 / o.sample_time}, est, law[2:2 + n_m],
