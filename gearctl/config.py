@@ -685,6 +685,10 @@ def _check_drive_whole(cfg: RunConfig, ctx: _Context) -> None:
                             f"of '{section}.{key}' = {dt:g} s (got {drive.sample_time:g} s = "
                             f"{drive.sample_time / dt:.6g} steps)") from None
     options = drive.options()
+    if drive.observer != "none" and all(law == "baseline" for law in cfg.controller.laws):
+        raise ctx.error("drive", "observer", f"'drive.observer' = {drive.observer!r} but the only "
+                        f"law is the baseline, which needs no observer (valid: 'none', or add a "
+                        f"model-based law to 'controller.laws')")
     for law in cfg.controller.laws:
         if law == "baseline":  # the drive stage runs the baseline without an observer
             continue

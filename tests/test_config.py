@@ -396,3 +396,15 @@ def test_bad_drive_values_are_one_line_errors_naming_the_key(text, key):
     assert "\n" not in message
     assert f"'{key}'" in message
     assert message.startswith("d.toml:4:")
+
+
+def test_an_observer_for_the_baseline_alone_is_refused_naming_the_key():
+    # issue 15: "an observer asked for a law that does not need one" is an error in run as in simulate
+    text = '[controller]\nlaws = ["baseline"]\n[drive]\nobserver = "ekf"\n'
+    with pytest.raises(InputError) as exc:
+        load_config_text(text, source="d.toml")
+    message = str(exc.value)
+    assert "\n" not in message and "'drive.observer'" in message and "baseline" in message
+    assert message.startswith("d.toml:4:")
+    # with a model-based law beside it the same observer is valid
+    assert load_config_text(text.replace('["baseline"]', '["baseline", "pinion"]')).drive.observer == "ekf"
