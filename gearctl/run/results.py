@@ -561,6 +561,8 @@ class VerdictCell:
     error_type: str = ""
     metrics: dict[str, Any] = field(default_factory=dict)
     from_cache: bool = False
+    #: The law asks for a peak |T1| above ``[drive] torque_limit`` (never the winner of its cell).
+    exceeds_torque_limit: bool = False
 
     @property
     def tracks(self) -> bool | None:
@@ -591,7 +593,8 @@ class VerdictCell:
                 "gear_tracking_error_steady_mean_rad": self.metrics.get(
                     "gear_tracking_error_steady_mean_rad", math.nan) if self.status == "ok" else None,
                 "tracks": "yes" if t else ("no" if t is False else "unknown"),
-                "diagnosis": self.diagnosis}
+                "diagnosis": self.diagnosis,
+                "exceeds_torque_limit": self.exceeds_torque_limit}
 
 
 @dataclass

@@ -178,8 +178,11 @@ def simulate_case(cfg: RunConfig, case: int, law: str, *, stiffness: dict[str, A
     raises as :func:`gearctl.sim.cases.simulate` (DivergenceError, ModelNotApplicable, InputError).
     """
     from gearctl.sim.cases import simulate
+    from gearctl.sim.shared import loop_for
 
-    return simulate(scenario_for(cfg, case, law, stiffness=stiffness, **overrides))
+    # gains, dampings and stiffness scale are runtime numbers of the compiled loop, so the runs
+    # of one law and plant share one library (gearctl.sim.shared; the same numbers)
+    return simulate(scenario_for(cfg, case, law, stiffness=stiffness, **overrides), builder=loop_for)
 
 
 def scenario_for(cfg: RunConfig, case: int, law: str, *, stiffness: dict[str, Any] | None = None,

@@ -10,7 +10,9 @@ law in ``controller.laws`` over
 * mesh damping ratio zeta: 0.03, 0.07, 0.12 (plant and controller);
 * controller stiffness scale (controller-plant mismatch): 0.9, 1.0, 1.1;
 
-and ranks, in every condition, only the laws that track (``gearctl.run.results.tracks``).
+and ranks, in every condition, only the laws that track (``gearctl.run.results.tracks``) and,
+with a ``[drive] torque_limit``, do not ask for a larger peak |T1| (such cells are flagged
+``exceeds_torque_limit`` and named in the headline; they never win their condition).
 
 Horizon: the reference profile runs :data:`SPEEDUP` times faster (same final speed, 4x the
 acceleration: 400 rad/s at 0.75 s instead of 3 s), then :data:`SETTLING_S` of settling and a
@@ -21,8 +23,11 @@ damping ratio falls). A model outside its domain (``ModelNotApplicable``) is a `
 cell. The cells run in parallel (:func:`gearctl._pool.run_tasks`) and are cached.
 
 ``--quick`` runs a reduced matrix (the configured damping ratio, scale 1) on a 1.25 s horizon: a
-layout check, not a result. Every cell shares the run's storage rate (``integrator.output_rate``,
-or ``gearctl.defaults.default_output_rate``); the metrics are full-rate either way.
+layout check, not a result. Every cell folds the same number of RK4 steps into a stored sample
+(:func:`fold_length`), so it stores at the run's storage rate (``integrator.output_rate``, or
+``gearctl.defaults.default_output_rate``) or faster; the metrics are full-rate either way. With
+that, and the gains, dampings and stiffness scale as runtime numbers (:mod:`gearctl.sim.shared`),
+all 27 cells of one law and plant model run one compiled library.
 """
 
 from __future__ import annotations
@@ -39,7 +44,8 @@ if TYPE_CHECKING:
     from gearctl.run.pipeline import Run
 
 __all__ = ["DAMPING_RATIOS", "MAX_DT", "PLANT_MODELS", "SETTLING_S", "SPEEDUP", "STEADY_S",
-           "STIFFNESS_SCALES", "cell_step", "cell_task", "matrix_headline", "stage_verdict"]
+           "STIFFNESS_SCALES", "cell_step", "cell_task", "exceeds_limit", "fold_length",
+           "matrix_headline", "stage_verdict", "structures_first", "torque_limit"]
 
 #: Plant stiffness models of the matrix (FE only when the stiffness stage included it).
 PLANT_MODELS = ("energy", "energy-foundation", "iso6336", "fe")
@@ -85,14 +91,33 @@ def cell_step(pair: Any, curve: Any, damping_ratio: float, scale: float, law: st
     return float(f"{math.floor(dt / digits * (1 + 1e-12)) * digits:.2g}")
 
 
+def fold_length(dts: Any, rate: float) -> int:
+    """RK4 steps per stored interval shared by every cell: the most that keeps each cell's storage
+    rate ``1 / (n dt)`` at or above ``rate`` [Hz] for the largest step of ``dts`` [s].
+
+    The compiled RK4 code of a loop folds a fixed number of steps per stored interval; one
+    number for the whole matrix lets every cell of one law and plant model run the same compiled
+    library (:mod:`gearctl.sim.shared`). A cell with a smaller step stores more densely; its
+    metrics are full-rate either way.
+    """
+    dts = [float(d) for d in dts]
+    if not dts:
+        return 1
+    return max(1, math.floor(1.0 / (rate * max(dts)) * (1 + 1e-12)))
+
+
 def cell_task(cfg: Any, pair: Any, model: str, curve: Any, damping_ratio: float, scale: float,
               law: str, settling: float = SETTLING_S, max_dt: float = MAX_DT,
-              keep_result: bool = False) -> SimTask:
+              keep_result: bool = False, fold: int | None = None) -> SimTask:
     """The task of one matrix cell: case 1 on the plant ``curve`` (the controller knows it scaled
     by ``scale``), the run-up :data:`SPEEDUP` times faster, the cell's own RK4 step; the horizon is
-    ``cfg.integrator.t_end``."""
+    ``cfg.integrator.t_end``. With ``fold`` (RK4 steps per stored interval, :func:`fold_length`)
+    the cell stores at ``1 / (fold dt)``."""
     dt = cell_step(pair, curve, damping_ratio, scale, law, max_dt)
-    return SimTask(replace_integrator(cfg, dt=dt), 1, law, law, plant_curve=curve,
+    changes: dict[str, Any] = {"dt": dt}
+    if fold is not None and cfg.integrator.method == "rk4":
+        changes["output_rate"] = 1.0 / (fold * dt)
+    return SimTask(replace_integrator(cfg, **changes), 1, law, law, plant_curve=curve,
                    controller_curve=curve, plant_model=model, controller_model=model,
                    damping_ratio=damping_ratio, stiffness_scale=scale, speedup=SPEEDUP,
                    settling=settling, keep_result=keep_result, cache=cfg.simulation.cache)
@@ -141,6 +166,9 @@ def stage_verdict(run: Run, geometry: GeometryResult, stiffness: StiffnessResult
     base = replace_integrator(cfg, t_end=t_end, output_rate=storage_rate(cfg, pair))
     cells: list[VerdictCell] = []
     tasks: list[SimTask] = []
+    fold = fold_length([cell_step(pair, curves[m], z, s, law, max_dt) for m in models
+                        if m not in not_applicable for z in zetas for s in scales for law in laws],
+                       float(base.integrator.output_rate))
     for m in models:
         for z in zetas:
             for s in scales:
@@ -149,14 +177,17 @@ def stage_verdict(run: Run, geometry: GeometryResult, stiffness: StiffnessResult
                         cells.append(VerdictCell(m, z, s, law, "not applicable", not_applicable[m],
                                                  "ModelNotApplicable"))
                         continue
-                    tasks.append(cell_task(base, pair, m, curves[m], z, s, law, settling, max_dt))
+                    tasks.append(cell_task(base, pair, m, curves[m], z, s, law, settling, max_dt,
+                                           fold=fold))
+    tasks = structures_first(tasks)
     workers = 1 if run.quick else max(1, min(len(tasks), cfg.simulation.workers))
     outcomes, interrupted = run_task_list(run, tasks, workers, "verdict matrix")
     for i, task in enumerate(tasks):
         if i in outcomes:
             o = outcomes[i]
             cells.append(VerdictCell(task.plant_model, float(task.damping_ratio), float(task.stiffness_scale),
-                                     task.law, o.status, o.diagnosis, o.error_type, o.metrics, o.from_cache))
+                                     task.law, o.status, o.diagnosis, o.error_type, o.metrics, o.from_cache,
+                                     exceeds_limit(o.status, o.metrics, torque_limit(cfg))))
     order = {(m, z, s, law): i for i, (m, z, s, law) in enumerate(
         (m, z, s, law) for m in models for z in zetas for s in scales for law in laws)}
     cells.sort(key=lambda c: order[(c.plant_model, c.damping_ratio, c.stiffness_scale, c.controller)])
@@ -169,11 +200,23 @@ def stage_verdict(run: Run, geometry: GeometryResult, stiffness: StiffnessResult
     dts = sorted({t.config.integrator.dt for t in tasks})
     if dts:
         result.notes.append(f"RK4 step per cell from its fastest mode: {dts[0]:g} s to {dts[-1]:g} s")
+        if cfg.integrator.method == "rk4":
+            result.notes.append(f"{fold} RK4 steps per stored sample in every cell (one compiled loop "
+                                f"per law and plant model): storage {1 / (fold * dts[-1]):.4g} Hz to "
+                                f"{1 / (fold * dts[0]):.4g} Hz; the metrics are full-rate")
+    limit = torque_limit(cfg)
+    flagged = sum(c.exceeds_torque_limit for c in cells)
+    if limit is not None:
+        result.notes.append(f"[drive] torque_limit {limit:g} N*m: {flagged} cell(s) ask for a larger "
+                            "peak |T1| (flagged; such a law never wins its condition)")
     if run.quick:
         result.notes.insert(0, "Quick mode: a reduced matrix on a short horizon -- a layout check, "
                             "not a result.")
     result.winners = winners(result)
     result.headline = matrix_headline(result, not_applicable)
+    if flagged:
+        result.headline += (f" {flagged} cell(s) ask for a peak |T1| above the drive's torque limit "
+                            f"{limit:g} N*m (flagged, never declared the smoothest).")
     run.write_json("verdict_matrix.json", result.summary())
     rows = [c.summary() for c in cells]
     keys = list(rows[0]) if rows else []
@@ -181,6 +224,33 @@ def stage_verdict(run: Run, geometry: GeometryResult, stiffness: StiffnessResult
     if interrupted:
         raise StageInterrupted(result)
     return result
+
+
+def torque_limit(cfg: Any) -> float | None:
+    """``[drive] torque_limit`` of the run configuration [N*m] (None: unlimited or no drive)."""
+    drive = getattr(cfg, "drive", None)
+    limit = getattr(drive, "torque_limit", None) if drive is not None else None
+    return None if limit is None else float(limit)
+
+
+def exceeds_limit(status: str, metrics: dict[str, Any], limit: float | None) -> bool:
+    """Whether an ok cell's requested peak |T1| (``peak_input_torque_N_m``) exceeds ``limit``."""
+    if limit is None or status != "ok":
+        return False
+    peak = metrics.get("peak_input_torque_N_m")
+    return peak is not None and math.isfinite(float(peak)) and abs(float(peak)) > limit
+
+
+def structures_first(tasks: list[SimTask]) -> list[SimTask]:
+    """``tasks`` with the first cell of every (plant model, law) in front: parallel workers then
+    compile different loops at the same time instead of one loop twice."""
+    seen: set[tuple[str, str]] = set()
+    first, rest = [], []
+    for t in tasks:
+        k = (t.plant_model, t.law)
+        (rest if k in seen else first).append(t)
+        seen.add(k)
+    return first + rest
 
 
 def winners(result: VerdictMatrixResult) -> dict[tuple[str, float, float], str | None]:
@@ -193,7 +263,8 @@ def winners(result: VerdictMatrixResult) -> dict[tuple[str, float, float], str |
     for cond, cells in groups.items():
         if all(c.status == "not applicable" for c in cells):
             continue
-        ranked = sorted((c for c in cells if c.tracks and math.isfinite(c.ripple)), key=lambda c: c.ripple)
+        ranked = sorted((c for c in cells if c.tracks and math.isfinite(c.ripple)
+                         and not c.exceeds_torque_limit), key=lambda c: c.ripple)
         out[cond] = ranked[0].controller if ranked else None
     return out
 

@@ -21,7 +21,7 @@ import dataclasses
 import functools
 import math
 import time as _time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -314,13 +314,15 @@ def build_plant(cfg: SimulationConfig) -> Plant:
     return _plant_and_system(cfg)[0]
 
 
-def _plant_and_system(cfg: SimulationConfig) -> tuple[Plant, Any]:
+def _plant_and_system(cfg: SimulationConfig, symbolic_constants: bool = False) -> tuple[Plant, Any]:
+    # symbolic_constants (2-DOF only): J1, J2, r1, r2, c_m are parameters (gearctl.sim.shared)
     curve = _curve(cfg.plant_stiffness, cfg.pair, cfg.plant_model)
     look = plant_stiffness_model(curve)
     if cfg.plant == "2dof":
         from gearctl.models import pair2dof
 
-        system = pair2dof(cfg.pair, look, damping_ratio=cfg.damping_ratio, output="pinion")
+        system = pair2dof(cfg.pair, look, damping_ratio=cfg.damping_ratio, output="pinion",
+                          symbolic_constants=symbolic_constants)
         index = {"theta1": 0, "theta2": 1, "omega1": 2, "omega2": 3}
     else:
         try:
@@ -465,7 +467,9 @@ def result_from_output(loop: ClosedLoop, out: IntegrationOutput, cfg: Simulation
     return SimulationResult(out.t, signals, extremes, info, **out.result_extras())
 
 
-def simulate(config: SimulationConfig | None = None, **kwargs: Any) -> SimulationResult:
+def simulate(config: SimulationConfig | None = None, *,
+             builder: Callable[[SimulationConfig], ClosedLoop] | None = None,
+             **kwargs: Any) -> SimulationResult:
     """Run one closed-loop simulation.
 
     Parameters
@@ -474,6 +478,10 @@ def simulate(config: SimulationConfig | None = None, **kwargs: Any) -> Simulatio
         From :func:`scenario`; or pass :func:`scenario`'s keyword arguments directly
         (``simulate(case=2, controller="gear", t_end=1.0)``). The keywords ``plant_stiffness`` and
         ``controller_stiffness`` also accept MeshStiffness curves.
+    builder : callable, optional
+        ``cfg -> ClosedLoop`` instead of :func:`build_loop`, e.g. :func:`gearctl.sim.shared.loop_for`
+        (gains, damping and controller stiffness scale as runtime numbers: one compiled library
+        for every such variant; the same numbers to round-off).
 
     Returns
     -------
@@ -490,7 +498,7 @@ def simulate(config: SimulationConfig | None = None, **kwargs: Any) -> Simulatio
     elif kwargs:
         config = config.evolve(**kwargs)
     t0 = _time.perf_counter()
-    loop = build_loop(config)
+    loop = (builder or build_loop)(config)
     build_time = _time.perf_counter() - t0
     rate = {} if config.output_rate is None else {"output_rate": config.output_rate}
     try:

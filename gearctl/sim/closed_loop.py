@@ -33,7 +33,7 @@ from gearctl.sim.loads import Load
 from gearctl.sim.reference import Reference
 
 __all__ = ["EXTREME_NAMES", "INTEGRAL_NAMES", "LOAD_KNOWLEDGE", "OUTPUT_NAMES", "ClosedLoop",
-           "Controller", "Plant", "build_closed_loop"]
+           "Controller", "Plant", "RuntimeParams", "build_closed_loop"]
 
 #: What the controller knows about the load torque.
 LOAD_KNOWLEDGE = ("known", "nominal", "estimated")
@@ -147,6 +147,59 @@ class Controller:
     state_rhs: Any = None
 
 
+@dataclass(frozen=True)
+class RuntimeParams:
+    """Numbers of a closed loop that are runtime inputs of its compiled code, not constants.
+
+    They are carried as constant states appended to the closed-loop state (``x' = 0``; RK4 and
+    DOPRI5 keep a state with zero derivative exactly), so one compiled library serves every loop
+    of the same structure whatever their values, and the integrators need no extra input
+    (:mod:`gearctl.sim.shared`).
+
+    Attributes
+    ----------
+    names : tuple of str
+        Names of the appended states, in order.
+    values : tuple of float
+        Their values (the initial -- and constant -- state).
+    plant_slots, controller_slots : dict of int to str
+        Index in ``Plant.p_values`` / ``Controller.p_values`` -> the runtime name that fills it.
+    gains : tuple of str
+        Names of the error-dynamics gains ``[K0, ...]`` (empty: ``Controller.gains`` baked in).
+    gear_offset : str
+        Name of the gear reference's offset [rad] (empty: ``Reference.gear_offset`` baked in).
+    """
+
+    names: tuple[str, ...] = ()
+    values: tuple[float, ...] = ()
+    plant_slots: dict[int, str] = field(default_factory=dict)
+    controller_slots: dict[int, str] = field(default_factory=dict)
+    gains: tuple[str, ...] = ()
+    gear_offset: str = ""
+    #: Names of the load's mean and amplitude [N*m] (constant and sinusoidal loads) and of the
+    #: nominal load the controller assumes (empty: baked in).
+    load_mean: str = ""
+    load_amplitude: str = ""
+    load_nominal: str = ""
+
+    def __post_init__(self) -> None:
+        if len(self.names) != len(self.values) or len(set(self.names)) != len(self.names):
+            raise InputError("RuntimeParams: 'names' must be distinct and match 'values' in length")
+        used = [*self.plant_slots.values(), *self.controller_slots.values(), *self.gains,
+                *(n for n in (self.gear_offset, self.load_mean, self.load_amplitude, self.load_nominal)
+                  if n)]
+        unknown = sorted(set(used) - set(self.names))
+        if unknown:
+            raise InputError(f"RuntimeParams: unknown name(s) {', '.join(unknown)}")
+
+    def key(self) -> dict[str, Any]:
+        """The structure (names and slots, not the values)."""
+        return {"names": list(self.names), "plant": sorted(self.plant_slots.items()),
+                "controller": sorted(self.controller_slots.items()), "gains": list(self.gains),
+                "gear_offset": self.gear_offset, "load": [self.load_mean, self.load_amplitude,
+                                                          self.load_nominal]}
+
+
 @dataclass(frozen=True, eq=False)
 class ClosedLoop:
     """The assembled closed loop ``x' = rhs(t, x)`` with its output map.
@@ -183,6 +236,8 @@ class ClosedLoop:
     #: through shared zero-copy buffers, so one loop must not be integrated by two threads at once:
     #: build one loop per thread).
     compiled: dict[Any, Any] = field(default_factory=dict, repr=False)
+    #: Runtime numbers carried as the last ``len(runtime.names)`` constant states (None: none).
+    runtime: RuntimeParams | None = None
 
     def outputs(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Evaluate the output rows at times ``t`` (n,) and states ``x`` (n_states, n) -> (n_y, n).
@@ -213,6 +268,7 @@ def build_closed_loop(
     load_knowledge: str = "known",
     observer_bandwidth: float = 200.0,
     x0: Sequence[float] | None = None,
+    runtime: RuntimeParams | None = None,
 ) -> ClosedLoop:
     """Wire plant, controller, reference and load into one SX right-hand side.
 
@@ -233,6 +289,11 @@ def build_closed_loop(
         Observer bandwidth L [rad/s] (only for 'estimated').
     x0 : sequence of float, optional
         Initial plant state (default: at rest, zero deflection).
+    runtime : RuntimeParams, optional
+        Numbers that become constant states appended to ``x`` instead of constants of the graph
+        (gains, parameter slots of the plant and the controller, the gear reference offset):
+        the loop then has ``len(runtime.names)`` more states, its right-hand side is the same
+        Function for every value, and the values are in ``x0``.
     """
     import casadi as ca
 
@@ -243,20 +304,24 @@ def build_closed_loop(
     n_p = plant.n_states
     n_obs = 1 if load_knowledge == "estimated" else 0
     n_c = n_obs + int(controller.n_states)
+    n_r = len(runtime.names) if runtime is not None else 0
     t = ca.SX.sym("t")
-    x = ca.SX.sym("x", n_p + n_c)
+    x = ca.SX.sym("x", n_p + n_c + n_r)
+    rt = {name: x[n_p + n_c + i] for i, name in enumerate(runtime.names)} if runtime else {}
     xp = x[:n_p]
     idx = plant.index
     th1, th2, w1, w2 = (xp[idx[k]] for k in ("theta1", "theta2", "omega1", "omega2"))
     xc = xp if controller.full_state else ca.vertcat(th1, th2, w1, w2)
 
-    T2 = load.casadi(t)
+    T2 = _load_expression(load, t, rt, runtime)
     pair = plant.pair
     J2 = pair.gear.polar_moment_of_inertia
     pc_base = ca.DM(np.asarray(controller.p_values, dtype=float))
 
     def controller_params(T2_value: Any) -> Any:
         pc = ca.SX(pc_base)
+        for i, name in (runtime.controller_slots.items() if runtime else ()):
+            pc[i] = rt[name]
         pc[controller.load_index] = T2_value
         return pc
 
@@ -264,7 +329,8 @@ def build_closed_loop(
     if load_knowledge == "known":
         T2_hat = T2
     elif load_knowledge == "nominal":
-        T2_hat = ca.SX(float(load.nominal))
+        T2_hat = rt[runtime.load_nominal] if runtime is not None and runtime.load_nominal \
+            else ca.SX(float(load.nominal))
     else:
         if controller.dynamics is None:
             raise InputError("load_knowledge='estimated' needs a controller with a model "
@@ -276,19 +342,33 @@ def build_closed_loop(
         xdot_c.append(observer_bandwidth * (mesh_torque_gear - T2_hat))
 
     r = controller.relative_degree
-    yd = reference.casadi_vector(t, controller.output, r + 1)
-    gains = ca.DM(np.asarray(controller.gains, dtype=float))
+    if runtime is not None and runtime.gear_offset and controller.output == "gear":
+        import dataclasses
+
+        yd = dataclasses.replace(reference, gear_offset=0.0).casadi_vector(t, "gear", r + 1)
+        yd[0] = yd[0] - rt[runtime.gear_offset]
+    else:
+        yd = reference.casadi_vector(t, controller.output, r + 1)
+    if runtime is not None and runtime.gains:
+        if len(runtime.gains) != len(controller.gains):
+            raise InputError(f"RuntimeParams: {len(runtime.gains)} gains for a law with "
+                             f"{len(controller.gains)}")
+        gains = ca.vertcat(*(rt[g] for g in runtime.gains))
+    else:
+        gains = ca.DM(np.asarray(controller.gains, dtype=float))
     if controller.n_states:
-        zc = x[n_p + n_obs:]
+        zc = x[n_p + n_obs:n_p + n_c]
         u = controller.law(xc, yd, gains, controller_params(T2_hat), zc)
         xdot_c.append(controller.state_rhs(xc, yd, zc))
     else:
         u = controller.law(xc, yd, gains, controller_params(T2_hat))
 
     pp = ca.SX(ca.DM(np.asarray(plant.p_values, dtype=float)))
+    for i, name in (runtime.plant_slots.items() if runtime else ()):
+        pp[i] = rt[name]
     pp[plant.load_index] = T2
     xdot_p = plant.dynamics(xp, u, pp)
-    xdot = ca.vertcat(xdot_p, *xdot_c)
+    xdot = ca.vertcat(xdot_p, *xdot_c, ca.SX.zeros(n_r))
 
     ratio = pair.gear_ratio
     te = th2 - th1 / ratio
@@ -302,18 +382,50 @@ def build_closed_loop(
     rhs = ca.Function("closed_loop_rhs", [t, x], [xdot], ["t", "x"], ["xdot"])
     rhs_out = ca.Function("closed_loop_rhs_out", [t, x], [xdot, y], ["t", "x"], ["xdot", "y"])
 
-    x_init = np.zeros(n_p + n_c)
+    x_init = initial_state(n_p, n_c, x0, idx, n_obs, float(load.nominal), observer_bandwidth * J2,
+                           runtime)
+    key = {"plant": plant.key, "controller": controller.key, "load": load.key(),
+           "reference": {"profile": reference.profile.summary(), "ratio": reference.ratio,
+                         "gear_offset": reference.gear_offset},
+           "load_knowledge": load_knowledge, "observer_bandwidth": observer_bandwidth}
+    if runtime is not None:
+        key["runtime"] = runtime.key()
+    return ClosedLoop(rhs, rhs_out, n_p + n_c + n_r, x_init, plant, controller, reference, load,
+                      load_knowledge, observer_bandwidth, key, runtime=runtime)
+
+
+def initial_state(n_p: int, n_c: int, x0: Sequence[float] | None, index: dict[str, int], n_obs: int,
+                  nominal: float, observer_gain: float, runtime: RuntimeParams | None = None) -> np.ndarray:
+    """The closed loop's initial state: ``x0`` (plant, or plant + controller; default at rest),
+    the observer at the nominal load (``T2_hat(0) = nominal``; ``observer_gain`` = L J2 [kg*m^2/s])
+    and the runtime numbers at the end."""
+    n_r = len(runtime.names) if runtime is not None else 0
+    x_init = np.zeros(n_p + n_c + n_r)
+    if runtime is not None:
+        x_init[n_p + n_c:] = np.asarray(runtime.values, dtype=float)
     if x0 is not None:
         x0a = np.asarray(x0, dtype=float).ravel()
         if x0a.size not in (n_p, n_p + n_c):
             raise InputError(f"'x0' must have {n_p} (or {n_p + n_c}) entries (got {x0a.size})")
         x_init[: x0a.size] = x0a
     if n_obs and (x0 is None or np.asarray(x0).size == n_p):
-        # start the observer at the nominal load: T2_hat(0) = nominal
-        x_init[n_p] = float(load.nominal) + observer_bandwidth * J2 * x_init[idx["omega2"]]
-    key = {"plant": plant.key, "controller": controller.key, "load": load.key(),
-           "reference": {"profile": reference.profile.summary(), "ratio": reference.ratio,
-                         "gear_offset": reference.gear_offset},
-           "load_knowledge": load_knowledge, "observer_bandwidth": observer_bandwidth}
-    return ClosedLoop(rhs, rhs_out, n_p + n_c, x_init, plant, controller, reference, load,
-                      load_knowledge, observer_bandwidth, key)
+        x_init[n_p] = nominal + observer_gain * x_init[index["omega2"]]
+    return x_init
+
+
+def _load_expression(load: Load, t: Any, rt: dict[str, Any], runtime: RuntimeParams | None) -> Any:
+    """T2(t), with the mean and amplitude of a constant or sinusoidal load as runtime numbers
+    when ``runtime`` names them (the same operations as ``Load.casadi``)."""
+    import math
+
+    import casadi as ca
+
+    if runtime is None or not runtime.load_mean:
+        return load.casadi(t)
+    if load.kind == "constant":
+        return rt[runtime.load_mean] + 0.0 * t
+    if load.kind == "sinusoid" and runtime.load_amplitude:
+        return rt[runtime.load_mean] + rt[runtime.load_amplitude] * ca.sin(
+            2 * math.pi * load.frequency * t + load.phase)
+    raise InputError(f"RuntimeParams: a runtime load mean needs a constant or sinusoidal load "
+                     f"(got {load.kind!r})")

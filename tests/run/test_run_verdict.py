@@ -164,3 +164,44 @@ def test_stability_stage_charts_the_pinion_law_on_the_run_plant(tmp_path, fast_r
     assert set(s["run_up"]) >= {"entries_s", "exits_s", "growth_exponent"}
     assert s["unstable_bands_by_damping_ratio"].keys() == {"0.07"}
     assert st.chart.unstable_bands(damping_ratio=0.07) == s["unstable_bands_rad_per_s"]
+
+
+def test_a_law_above_the_torque_limit_is_flagged_and_never_wins():
+    """Issue 15.2: the smoother law asks for a peak |T1| above [drive] torque_limit -> flagged,
+    the other law wins the condition; a limit above both peaks flags nothing."""
+    ripple = "gear_speed_ripple_p2p_rad_per_s"
+    smooth = {**TRACKING, "peak_input_torque_N_m": 80.0, ripple: 0.01}
+    rough = {**TRACKING, "peak_input_torque_N_m": 12.0, ripple: 0.2}
+    limit = 50.0
+    cells = [VerdictCell("fe", 0.07, 1.0, law, "ok", metrics=m,
+                         exceeds_torque_limit=verdict.exceeds_limit("ok", m, limit))
+             for law, m in (("gear", smooth), ("pinion", rough))]
+    assert [c.exceeds_torque_limit for c in cells] == [True, False]
+    assert _result(cells).winners == {("fe", 0.07, 1.0): "pinion"}
+    assert not verdict.exceeds_limit("ok", smooth, 100.0) and not verdict.exceeds_limit("ok", smooth, None)
+    assert not verdict.exceeds_limit("diverged", smooth, 1.0)
+    assert cells[0].summary()["exceeds_torque_limit"] is True
+
+
+def test_a_tiny_torque_limit_flags_every_cell_of_the_matrix(tmp_path, fast_report):
+    """[drive] torque_limit = 0.5 N*m, far below the ~10 N*m the pinion needs against 20 N*m:
+    every finished cell is flagged, no law wins, and the headline and the CSV say so."""
+    cfg = load_config_text('[stiffness]\nplant = "energy"\nfe = "no"\nmodels = ["energy"]\n'
+                           '[controller]\nlaws = ["baseline", "pinion"]\n[drive]\ntorque_limit = 0.5\n')
+    results = pipeline.run_pipeline(cfg, tmp_path, quick=True, stages=("geometry", "stiffness", "verdict"))
+    v = results.verdict
+    ok = [c for c in v.cells if c.status == "ok"]
+    assert ok and all(c.exceeds_torque_limit for c in ok)
+    assert all(c.metrics["peak_input_torque_N_m"] > 0.5 for c in ok)
+    assert all(w is None for w in v.winners.values())
+    assert f"{len(ok)} cell(s) ask for a peak |T1| above the drive's torque limit 0.5 N*m" in v.headline
+    assert "exceeds_torque_limit" in (tmp_path / "verdict_matrix.csv").read_text().splitlines()[0]
+
+
+def test_one_fold_length_keeps_every_cell_at_or_above_the_storage_rate():
+    dts = [5e-6, 3.1e-6, 1.2e-6, 8.3e-7]
+    for rate in (15000.0, 10000.0, 1e6):
+        n = verdict.fold_length(dts, rate)
+        assert all(1.0 / (n * dt) >= rate * (1 - 1e-12) for dt in dts) or n == 1
+        assert n == 1 or 1.0 / ((n + 1) * max(dts)) < rate  # the largest such n
+    assert verdict.fold_length(dts, 15000.0) == 13  # 1 / (15 kHz * 5 us) = 13.3
