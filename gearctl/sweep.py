@@ -379,6 +379,76 @@ class LocalProcesses:
         """Nothing to release: the pool lives only while :func:`run_sweep` runs."""
 
 
+class Batched:
+    """Run the points of a ``simulate`` sweep as batched scenarios (:mod:`gearctl.sim.batch`).
+
+    The points' closed-loop runs are grouped by structure (the law, plant and load shape; gains,
+    dampings, stiffness scale and load level are runtime numbers, :mod:`gearctl.sim.shared`) and
+    integrated ``batch`` points at a time in one compiled call per chunk on ``threads`` threads.
+    A diverged run fails only its point. Ctrl-C keeps the batches that finished (a batch is
+    finished or not). RK4 only; other integrators and unsupported plants run one by one.
+
+    Parameters
+    ----------
+    threads : int
+        Threads of the compiled call (>= 1).
+    batch : int
+        Points per batch (>= 1): the unit that is kept on Ctrl-C and written to results.csv.
+    """
+
+    def __init__(self, threads: int = 2, batch: int = 64):
+        from gearctl._validate import check_int
+
+        self.threads = check_int("threads", threads, minimum=1, maximum=64)
+        self.batch = check_int("batch", batch, minimum=1, maximum=MAX_POINTS)
+
+    def shutdown(self, wait: bool = True, **kwargs: Any) -> None:
+        """Nothing to release."""
+
+
+def _batched_outcomes(todo: list[tuple], metric: Any, ex: Batched) -> Iterable[tuple[tuple, dict[str, Any]]]:
+    """(task, outcome) of every point of ``todo``, ``ex.batch`` points per batch."""
+    from gearctl.errors import DivergenceError
+    from gearctl.run.simulation import scenario_for
+    from gearctl.sim.batch import simulate_batch
+
+    if metric != "simulate":
+        raise InputError(f"the batched executor runs the 'simulate' metric only (got {metric!r})")
+    for b0 in range(0, len(todo), ex.batch):
+        tasks = todo[b0:b0 + ex.batch]
+        start = time.perf_counter()
+        runs: list[tuple[int, int, str]] = []  # (task index, case, law)
+        configs, errors = [], {}
+        for j, (_, _, _, cfg) in enumerate(tasks):
+            for case in cfg.simulation.cases:
+                for law in cfg.controller.laws:
+                    try:
+                        configs.append(scenario_for(cfg, case, law))
+                        runs.append((j, case, law))
+                    except Exception as exc:
+                        errors.setdefault(j, f"{type(exc).__name__}: {exc}")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            results = simulate_batch(configs, threads=ex.threads, desc="sweep (batched)")
+        notes = "; ".join(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
+        rows: dict[int, list[dict[str, Any]]] = {}
+        for (j, case, law), res in zip(runs, results):
+            if isinstance(res, DivergenceError):
+                errors.setdefault(j, f"{type(res).__name__}: {res}")
+                continue
+            row: dict[str, Any] = {"case": case, "controller": law}
+            row.update(_scalar_items(res.summary()))
+            if notes:
+                row["warnings"] = notes
+            rows.setdefault(j, []).append(row)
+        per_point = (time.perf_counter() - start) / max(1, len(tasks))
+        for j, task in enumerate(tasks):
+            if j in errors:
+                yield task, {"status": "error", "error": errors[j], "rows": [], "wall_time_s": per_point}
+            else:
+                yield task, {"status": "ok", "error": "", "rows": rows.get(j, []), "wall_time_s": per_point}
+
+
 def _check_timeout(name: str, value: Any, maximum: float = 3600.0) -> float:
     from gearctl._validate import check_finite
 
@@ -478,7 +548,8 @@ def _defuse_client(exc: BaseException, client_cls: type) -> None:
 
 def make_executor(kind: str = "processes", workers: int | None = None,
                   scheduler: str | None = None, timeout: float = 5.0):
-    """Build an executor: ``serial``, ``processes`` (:class:`LocalProcesses`) or ``dask``.
+    """Build an executor: ``serial``, ``processes`` (:class:`LocalProcesses`), ``batched``
+    (:class:`Batched`, ``workers`` = its threads) or ``dask``.
 
     Returns
     -------
@@ -492,6 +563,9 @@ def make_executor(kind: str = "processes", workers: int | None = None,
         n = workers or max(1, os.cpu_count() or 1)
         lp = LocalProcesses(n)
         return lp, lp.shutdown
+    if kind == "batched":
+        bx = Batched(threads=workers or 2)
+        return bx, bx.shutdown
     if kind == "dask":
         if not scheduler:
             raise InputError("'--executor dask' needs '--scheduler ADDRESS' (e.g. tcp://host:8786)")
@@ -502,7 +576,7 @@ def make_executor(kind: str = "processes", workers: int | None = None,
                 client.close(timeout=2)
 
         return ex, close
-    raise InputError(f"'executor' must be one of 'serial', 'processes', 'dask' (got {kind!r})")
+    raise InputError(f"'executor' must be one of 'serial', 'processes', 'batched', 'dask' (got {kind!r})")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -830,7 +904,11 @@ def run_sweep(base: RunConfig, axes: Sequence[Axis | RandomAxis | str], *,
     flush()
     ex = executor or SerialExecutor()
     try:
-        if isinstance(ex, LocalProcesses):
+        if isinstance(ex, Batched):
+            for task, outcome in progress(_batched_outcomes(todo, metric, ex), total=len(todo),
+                                          desc=f"sweep ({fn_name}, batched)"):
+                record_point(task, outcome)
+        elif isinstance(ex, LocalProcesses):
             from gearctl._pool import run_tasks
 
             stream = run_tasks(_evaluate_task, [(t[3], metric) for t in todo], ex.workers)

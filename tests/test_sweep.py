@@ -371,3 +371,26 @@ def test_dask_scheduler_without_workers_gives_up(tmp_path, monkeypatch, capsys):
             close()
     assert "waiting for workers" in capsys.readouterr().err
     assert sw.read_results(tmp_path / "results.csv") == []
+
+
+def test_batched_executor_gives_the_rows_of_the_serial_one(tmp_path):
+    """Four points (load x stiffness scale, one structure) batched in one compiled call: the same
+    metric rows as the serial executor (tests/sim/test_batch.py: a diverging run fails alone)."""
+    from gearctl.config import RunConfig, apply_overrides
+    from gearctl.sweep import make_executor, run_sweep
+
+    base = apply_overrides(RunConfig(), {"integrator.t_end": "0.02s", "integrator.dt": "1e-5s",
+                                         "integrator.output_rate": "2kHz", "simulation.cases": "1",
+                                         "controller.laws": "pinion", "stiffness.plant": "energy"})
+    axes = ["controller.stiffness_scale=0.95,1.05", "load.torque=18,22"]
+    tables = {}
+    for kind in ("serial", "batched"):
+        ex, close = make_executor(kind, workers=2)
+        try:
+            tables[kind] = run_sweep(base, axes, executor=ex, out_dir=tmp_path / kind)
+        finally:
+            close()
+    key = "gear_speed_ripple_p2p_rad_per_s"
+    assert tables["batched"].n_failed == 0 and len(tables["batched"].rows) == 4
+    assert [r[key] for r in tables["batched"].rows] == [r[key] for r in tables["serial"].rows]
+    assert len({r[key] for r in tables["batched"].rows}) == 4  # four different runs

@@ -25,9 +25,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--metric", default="simulate", choices=("simulate", "stiffness", "geometry"),
                    help="what each point computes (default simulate)")
     p.add_argument("--out", default="gearctl-sweep", help="output directory (default gearctl-sweep)")
-    p.add_argument("--executor", default="processes", choices=("processes", "serial", "dask"),
-                   help="where points run (default: local processes)")
-    p.add_argument("--workers", type=int, default=None, help="local processes (default: CPU count)")
+    p.add_argument("--executor", default="processes", choices=("processes", "serial", "batched", "dask"),
+                   help="where points run (default: local processes; batched: the points' runs of "
+                   "one structure in one compiled call, --workers threads, docs/running.md)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local processes, or threads of --executor batched (default: CPU count; 2)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler address for --executor dask, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--connect-timeout", type=Quantity("time", "--connect-timeout"), default=5.0,

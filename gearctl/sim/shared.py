@@ -19,8 +19,8 @@ curves (their model and content), ``harmonics:N`` and ``phase:PHI`` knowledge, t
 dependence (constant, a sinusoid of its frequency and phase, or its table), its knowledge, the
 reference profile, the pair and the initial-state rule. Every loop of one structure has the same
 right-hand side, hence the same compiled library; within one process the graph itself is built
-once per structure and reused (``ClosedLoop.compiled`` is shared, so the compiled functions are
-loaded once), only the numbers change.
+once per structure (and thread) and reused (``ClosedLoop.compiled`` is shared, so the compiled
+functions are loaded once), only the numbers change.
 
 The numbers equal :func:`build_loop`'s to round-off (the same operations on the same values;
 tests/sim/test_closed_loop_shared.py compares the two for every law). Supported: the 2-DOF plant
@@ -242,7 +242,8 @@ def build_shared_loop(cfg: Any) -> ClosedLoop:
     why = shared_unsupported(cfg)
     if why is not None:
         raise InputError(f"build_shared_loop: not supported for {why}; use build_loop")
-    key = structure_key(cfg)
+    # per thread: the compiled functions call through shared buffers (one loop per thread)
+    key = f"{structure_key(cfg)}:{threading.get_ident()}"
     with _LOCK:
         hit = _MEMO.get(key)
         if hit is not None:
