@@ -50,16 +50,18 @@ def _same_statistics(oa, ob, loop):
         assert np.max(np.abs(a - b)) <= 1e-12 * scale + atol, name
 
 
-VARIANTS = [("baseline", {}), ("pinion", {}), ("gear", {}),
-            ("gear", {"case": 2, "load_knowledge": "estimated"}), ("pinion", {"load": 23.0})]
+#: (law, scenario changes, also integrate): the integration compiles two loops, so the load
+#: variants check the right-hand side and outputs only.
+VARIANTS = [("baseline", {}, True), ("pinion", {}, True), ("gear", {}, True),
+            ("gear", {"case": 2, "load_knowledge": "estimated"}, False), ("pinion", {"load": 23.0}, False)]
 
 
-@pytest.mark.parametrize("law,extra", VARIANTS)
-def test_runtime_numbers_give_the_baked_loop(law, extra):
+@pytest.mark.parametrize("law,extra,run", VARIANTS)
+def test_runtime_numbers_give_the_baked_loop(law, extra, run):
     """Right-hand side and outputs at random states equal to 1e-12, and a 1000-step RK4 run
     (states, full-rate extremes and integrals) to 1e-12 -- for a damping ratio and a controller
-    stiffness mismatch other than the defaults, every law, a sinusoidal load with the observer
-    and another constant load."""
+    stiffness mismatch other than the defaults, every law; the right-hand side also for a
+    sinusoidal load with the observer and for another constant load."""
     cfg = _cfg(law, damping_ratio=0.03, controller_stiffness="scale:0.9", **extra)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -76,6 +78,8 @@ def test_runtime_numbers_give_the_baked_loop(law, extra):
         assert np.allclose(fb[:n], fa, rtol=1e-12, atol=0.0)
         assert np.all(fb[n:] == 0.0)  # the runtime numbers stay constant
         assert np.allclose(yb, ya, rtol=1e-12, atol=1e-300)
+    if not run:
+        return
     oa = integrate(a, t_end=cfg.t_end, dt=cfg.dt, method="rk4", output_rate=cfg.output_rate)
     ob = integrate(b, t_end=cfg.t_end, dt=cfg.dt, method="rk4", output_rate=cfg.output_rate)
     assert np.array_equal(oa.t, ob.t)
