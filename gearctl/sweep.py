@@ -842,6 +842,8 @@ def run_sweep(base: RunConfig, axes: Sequence[Axis | RandomAxis | str], *,
     else:
         raise InputError(f"'metric' must be one of {', '.join(METRICS)} (got {metric!r})")
     worker_timeout = _check_timeout("worker_timeout", worker_timeout, maximum=86400.0)
+    if isinstance(executor, Batched) and metric != "simulate":
+        raise InputError(f"the batched executor runs the 'simulate' metric only (got {fn_name!r})")
     parsed = [parse_axis(a) if isinstance(a, str) else a for a in axes]
     if not parsed:
         raise InputError("a sweep needs at least one axis, e.g. 'load.torque=18,20,22'")

@@ -394,3 +394,6 @@ def test_batched_executor_gives_the_rows_of_the_serial_one(tmp_path):
     assert tables["batched"].n_failed == 0 and len(tables["batched"].rows) == 4
     assert [r[key] for r in tables["batched"].rows] == [r[key] for r in tables["serial"].rows]
     assert len({r[key] for r in tables["batched"].rows}) == 4  # four different runs
+    with pytest.raises(InputError, match="'simulate' metric only"):
+        run_sweep(base, axes, metric="stiffness", executor=sw.Batched(), out_dir=tmp_path / "stiff")
+    assert not (tmp_path / "stiff").exists()  # refused before anything is written
