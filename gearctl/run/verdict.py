@@ -36,6 +36,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from gearctl.errors import GearctlError, ModelNotApplicable
+from gearctl.registry import STIFFNESS_MODELS
 from gearctl.run.results import GeometryResult, StiffnessResult, VerdictCell, VerdictMatrixResult
 from gearctl.run.simulation import SimTask, replace_integrator
 from gearctl.run.stages import RK4_STEP_FACTOR, StageInterrupted, run_task_list, storage_rate
@@ -48,7 +49,7 @@ __all__ = ["DAMPING_RATIOS", "MAX_DT", "PLANT_MODELS", "SETTLING_S", "SPEEDUP", 
            "matrix_headline", "stage_verdict", "structures_first", "torque_limit"]
 
 #: Plant stiffness models of the matrix (FE only when the stiffness stage included it).
-PLANT_MODELS = ("energy", "energy-foundation", "iso6336", "fe")
+PLANT_MODELS = STIFFNESS_MODELS.live_names()  # every registered stiffness model (live view)
 #: Mesh damping ratios [-].
 DAMPING_RATIOS = (0.03, 0.07, 0.12)
 #: Controller stiffness scales (controller's k = scale x plant's k) [-].

@@ -33,6 +33,7 @@ from gearctl._io import atomic_write_text
 from gearctl._validate import check_in, check_int, check_positive, check_range
 from gearctl.errors import DivergenceError, InputError
 from gearctl.models._common import spur_section  # a helical pair's transverse section
+from gearctl.registry import PLANTS as _PLANT_REGISTRY
 from gearctl.sim.closed_loop import LOAD_KNOWLEDGE, OUTPUT_NAMES, ClosedLoop, Plant, build_closed_loop
 from gearctl.sim.controllers import (
     CONTROLLERS,
@@ -62,7 +63,8 @@ __all__ = [
     "static_gear_lag",
 ]
 
-PLANTS = ("2dof", "6dof")
+#: The registry's plants, a live view (a new plant also needs its branch in _plant_and_system).
+PLANTS = _PLANT_REGISTRY.live_names()
 #: Limits of the integrator settings a scenario accepts (beyond them a run is meaningless or
 #: would not end): RK4 step [s], horizon [s], relative tolerance of the adaptive integrator [-].
 DT_RANGE = (1e-9, 1e-3)
