@@ -52,7 +52,10 @@ truncated output as ``.partial`` (a truncated run is never returned as a result)
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+import platform
 import time as _time
 import warnings
 from dataclasses import dataclass, field
@@ -73,7 +76,7 @@ from gearctl.sim.closed_loop import (
 )
 
 __all__ = ["DENSE_POINTS", "INTEGRATORS", "RIPPLE_CUTOFF_HZ", "IntegrationOutput", "compile_casadi",
-           "evaluate_mapped", "integrate"]
+           "compiler_flags", "evaluate_mapped", "integrate"]
 
 INTEGRATORS = ("rk4", "auto")
 #: Corner frequency of the ripple high-pass filter [Hz] and its damping ratio (Butterworth).
@@ -94,6 +97,50 @@ OUTPUT_RATE_MAX = 1e9            # Hz
 #: Lowest rate at which the compiled loop reports back (storage intervals longer than 1 ms are
 #: merged from these), so that a divergence is located to within 1 ms at any storage rate.
 MIN_INNER_RATE = 1000.0          # Hz
+
+
+#: Environment variable that replaces :func:`compiler_flags` (space-separated compiler flags).
+CFLAGS_ENV = "GEARCTL_SIM_CFLAGS"
+#: Flags every simulation library is compiled with when nothing faster is known to work.
+BASE_FLAGS = ("-O3",)
+
+
+def _cpu_features() -> frozenset[str]:
+    """Instruction-set flags of this CPU from /proc/cpuinfo (empty where that is not readable)."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("flags"):
+                    return frozenset(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return frozenset()
+
+
+@functools.lru_cache(maxsize=1)
+def compiler_flags() -> tuple[str, ...]:
+    """C compiler flags of the simulation's generated code (cached per process).
+
+    ``-O3 -std=gnu89``: in C89 mode CasADi's generated ``casadi_fmin``/``casadi_fmax`` are the
+    ternaries ``x<y ? x : y`` instead of calls into libm's ``fmin``/``fmax`` (the reference,
+    the loads and the integrators' statistics use them every stage). On x86-64 CPUs that report
+    SSE4.1 (Linux ``/proc/cpuinfo``; every x86-64 CPU since about 2008), ``-msse4.1`` makes
+    ``floor`` (the periodic stiffness, every stage) one instruction instead of a libm call.
+    Neither changes a result: both give the plain ``-O3`` numbers bit for bit
+    (tests/sim/test_integrate_speed.py). ``-mfma`` would save about 10 % more per step but
+    changes round-off, which the adaptive integrator's step sequence amplifies to ~1e-3 of the
+    TE peak-to-peak: not used. Only flags this CPU has are used (and the flags are part of the
+    compile-cache key), so a library never holds instructions its machine lacks.
+    ``$GEARCTL_SIM_CFLAGS`` replaces the whole list; if the compiler rejects the flags,
+    :func:`compile_casadi` falls back to ``-O3``.
+    """
+    env = os.environ.get(CFLAGS_ENV)
+    if env is not None and env.strip():
+        return tuple(env.split())
+    flags = [*BASE_FLAGS, "-std=gnu89"]
+    if platform.machine().lower() in ("x86_64", "amd64") and "sse4_1" in _cpu_features():
+        flags.append("-msse4.1")
+    return tuple(flags)
 
 
 #: Measured cost of CasADi's virtual machine against the compiled loop, per RK4 step (CPU time,
@@ -121,7 +168,17 @@ def compile_casadi(f: Any) -> Any:
                           "(a 20 s RK4 run at 1 us then takes minutes instead of seconds; "
                           "benchmarks/bench_sim.py measures the factor)", RuntimeWarning, stacklevel=3)
         return f
-    return compile_function(f)
+    flags = compiler_flags()
+    if flags != BASE_FLAGS:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            g = compile_function(f, flags=flags)
+        if g is not f:
+            for w in caught:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            return g
+        # the compiler rejected the flags (compile_function fell back to the VM): plain -O3
+    return compile_function(f, flags=BASE_FLAGS)
 
 
 def _jit_fallback(f: Any) -> Any:
@@ -465,6 +522,21 @@ class _Store:
 
 
 # ------------------------------------------------------------------------------ RK4
+def _running_min(lo: Any, y: Any) -> Any:
+    """Element-wise min of SX vectors as a branch-free select (``if_else``): the same value as
+    ``fmin`` (also for +-inf; a NaN ``y`` keeps ``lo``) but no call into libm per element."""
+    import casadi as ca
+
+    return ca.vertcat(*[ca.if_else(y[i] < lo[i], y[i], lo[i]) for i in range(lo.shape[0])])
+
+
+def _running_max(hi: Any, y: Any) -> Any:
+    """Element-wise max as a select (see :func:`_running_min`)."""
+    import casadi as ca
+
+    return ca.vertcat(*[ca.if_else(y[i] > hi[i], y[i], hi[i]) for i in range(hi.shape[0])])
+
+
 def _rk4_interval_function(loop: ClosedLoop, n_sub: int) -> Any:
     """Function (tx, dt, k) -> (tx_end, [lo; hi], integrals) over ``n_sub`` RK4 steps of which
     the first ``k`` are taken (the others have zero length: the last, shorter interval)."""
@@ -487,8 +559,10 @@ def _rk4_interval_function(loop: ClosedLoop, n_sub: int) -> Any:
     k3 = aug(t + h / 2, x + h / 2 * k2)
     k4 = aug(t + h, x + h * k3)
     x_new = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    # cse: one evaluation of subexpressions built twice (e.g. the plant's and the law's stiffness)
     step = ca.Function("rk4_step", [acc, dt, k_act],
-                       [ca.vertcat(t + h, x_new, ca.fmin(lo, ye), ca.fmax(hi, ye), S + h * yi, c + 1)])
+                       [ca.vertcat(t + h, x_new, _running_min(lo, ye), _running_max(hi, ye), S + h * yi,
+                                  c + 1)], {"cse": True})
     folded = step.fold(n_sub)
     tx = ca.MX.sym("tx", 1 + na)
     dtm = ca.MX.sym("dt")
@@ -695,7 +769,7 @@ def _dopri_attempts_function(loop: ClosedLoop, n_attempts: int) -> Any:
     s_new = ca.vertcat(t_new, z_new, ca.if_else(done, h_max, h_next), err_new, acc_flag, f_new)
     hist = ca.vertcat(t_new, z_new, f_new, acc_flag, ye_end, *dense)
     opts = ca.vertcat(t_end, rtol, h_max, scale)
-    step = ca.Function("dopri_attempt", [s, opts], [s_new, hist])
+    step = ca.Function("dopri_attempt", [s, opts], [s_new, hist], {"cse": True})
     many = step.mapaccum("dopri_attempts", n_attempts, 1, {})
     sm = ca.MX.sym("s", s.shape[0])
     om = ca.MX.sym("opts", opts.shape[0])
