@@ -143,9 +143,12 @@ def compiler_flags() -> tuple[str, ...]:
     return tuple(flags)
 
 
-#: Measured cost of CasADi's virtual machine against the compiled loop, per RK4 step (CPU time,
-#: benchmarks/bench_sim.py on the 2-core development machine: 4.8 vs 1.0 us per step).
-VM_SLOWDOWN = 5.0
+#: Measured cost of CasADi's virtual machine against the compiled loop, per RK4 step (CPU time
+#: over the first 0.2-1 s of case 1, benchmarks/bench_sim.py on the 2-core development machine:
+#: 10.8-14.3x, e.g. 4.82 vs 0.45 s for the first second), and for the adaptive integrator
+#: (fewer, costlier steps: 6.2-8.6x).
+VM_SLOWDOWN = 12.0
+VM_SLOWDOWN_AUTO = 7.0
 _VM_WARNED = False
 
 
@@ -164,9 +167,11 @@ def compile_casadi(f: Any) -> Any:
         if not _VM_WARNED:
             _VM_WARNED = True
             warnings.warn(f"no C compiler found (install gcc, or set $GEARCTL_CC or $CC): the simulation "
-                          f"runs in CasADi's virtual machine, about {VM_SLOWDOWN:g}x slower per step "
-                          "(a 20 s RK4 run at 1 us then takes minutes instead of seconds; "
-                          "benchmarks/bench_sim.py measures the factor)", RuntimeWarning, stacklevel=3)
+                          f"runs in CasADi's virtual machine, about {VM_SLOWDOWN:g}x slower per RK4 "
+                          f"step (a 20 s RK4 run at 1 us then takes minutes instead of seconds); the "
+                          f"adaptive integrator ('--integrator auto') loses about {VM_SLOWDOWN_AUTO:g}x "
+                          "and takes ~15x fewer steps, so it is the faster choice without a compiler "
+                          "(benchmarks/bench_sim.py measures both)", RuntimeWarning, stacklevel=3)
         return f
     flags = compiler_flags()
     if flags != BASE_FLAGS:

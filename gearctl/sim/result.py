@@ -43,6 +43,8 @@ from gearctl.sim.closed_loop import EXTREME_NAMES, INTEGRAL_NAMES
 __all__ = ["EXTREME_NAMES", "INTEGRAL_NAMES", "MESH_ORDERS", "METRIC_KEYS", "SIGNALS", "OrderMap",
            "SimulationResult", "Spectrum"]
 
+#: Suffixes of numeric keys (SI unit in the key), e.g. ``dt_s`` (NaN for the adaptive integrator).
+_UNIT_SUFFIXES = ("_s", "_Hz", "_N", "_m", "_rad", "_N_m", "_rad_per_s", "_kg", "_Pa")
 #: Mesh orders whose amplitudes the summary carries.
 MESH_ORDERS = (1, 2, 3, 4, 5)
 #: Signals whose order amplitudes the summary carries: name -> summary key suffix.
@@ -623,6 +625,10 @@ class SimulationResult:
                                  "extremes/ or integrals/ entries)")
             groups[head][name] = np.asarray(v)
         info = dict(meta.get("info", {})) if isinstance(meta, dict) else {}
+        # to_arrays' JSON turned NaN numbers into null: keys with a unit suffix are numbers
+        for k, v in info.items():
+            if v is None and k.endswith(_UNIT_SUFFIXES):
+                info[k] = math.nan
         return cls(np.asarray(arrays["t"]), groups["signal"], groups["extremes"], info,
                    groups["integrals"])
 

@@ -57,7 +57,7 @@ def hand_loop():
 
 def test_rk4_matches_scipy_reference(hand_loop):
     # from rest with zero deflection: the load excites the mesh mode (~3.3 kHz) hard
-    out = integrate(hand_loop, t_end=0.02, dt=1e-6, output_rate=1e4)
+    out = integrate(hand_loop, method="rk4", t_end=0.02, dt=1e-6, output_rate=1e4)
     ref = solve_ivp(numpy_rhs, (0, 0.02), np.zeros(4), method="DOP853", rtol=1e-12, atol=1e-16,
                     t_eval=out.t)
     te_ref = ref.y[1] - ref.y[0] / PAIR.gear_ratio
@@ -70,7 +70,7 @@ def test_rk4_matches_scipy_reference(hand_loop):
 def test_rk4_converges_with_fourth_order(hand_loop):
     finals = []
     for dt in (8e-6, 4e-6, 2e-6):
-        out = integrate(hand_loop, t_end=0.01, dt=dt, output_rate=12500.0)
+        out = integrate(hand_loop, method="rk4", t_end=0.01, dt=dt, output_rate=12500.0)
         finals.append(out.x[:, -1])
     te = [f[1] - f[0] / PAIR.gear_ratio for f in finals]
     w2 = [f[3] for f in finals]
@@ -80,19 +80,19 @@ def test_rk4_converges_with_fourth_order(hand_loop):
 
 
 def test_full_rate_extremes_bracket_the_samples(hand_loop):
-    out = integrate(hand_loop, t_end=0.01, dt=1e-6, output_rate=1e4)
+    out = integrate(hand_loop, method="rk4", t_end=0.01, dt=1e-6, output_rate=1e4)
     te = out.x[1] - out.x[0] / PAIR.gear_ratio
     lo, hi = out.extremes[0], out.extremes[N_EXTREMES]
     assert np.all(lo <= te[:-1] + 1e-18) and np.all(hi >= te[:-1] - 1e-18)
     # the intervals resolve the mesh oscillation: the extremes spread wider than the samples
     assert np.max(hi - lo) > 0.1 * np.ptp(te)
     # decimation does not change the trajectory
-    fine = integrate(hand_loop, t_end=0.01, dt=1e-6, output_rate=1e5)
+    fine = integrate(hand_loop, method="rk4", t_end=0.01, dt=1e-6, output_rate=1e5)
     np.testing.assert_allclose(fine.x[:, ::10], out.x, rtol=1e-12, atol=1e-14)
 
 
 def test_auto_integrator_matches_rk4(hand_loop):
-    rk = integrate(hand_loop, t_end=0.05, dt=1e-6, output_rate=1e4)
+    rk = integrate(hand_loop, method="rk4", t_end=0.05, dt=1e-6, output_rate=1e4)
     au = integrate(hand_loop, t_end=0.05, method="auto", rtol=1e-6, output_rate=1e4)
     te_rk = rk.x[1] - rk.x[0] / 2
     te_au = au.x[1] - au.x[0] / 2
@@ -105,14 +105,14 @@ def test_divergence_is_reported_with_time_and_partial_result(hand_loop):
     # the law pins the pinion, leaving the gear on the mesh spring: omega = rb2 sqrt(k/J2) ~ 9.2e3
     # rad/s, and omega dt ~ 3.7 > 2.83 is outside RK4's stability interval on the imaginary axis
     with pytest.raises(DivergenceError, match=r"diverged at t = [0-9.e-]+ s") as info:
-        integrate(hand_loop, t_end=0.5, dt=4e-4)
+        integrate(hand_loop, method="rk4", t_end=0.5, dt=4e-4)
     err = info.value
     assert 0 < err.time < 0.5
     assert err.partial is not None and err.partial.t[-1] < err.time
     assert np.all(np.isfinite(err.partial.x))
     # a low storage rate neither moves the divergence nor hides it (located within 1 ms)
     with pytest.raises(DivergenceError) as slow:
-        integrate(hand_loop, t_end=0.5, dt=4e-4, output_rate=0.5)
+        integrate(hand_loop, method="rk4", t_end=0.5, dt=4e-4, output_rate=0.5)
     assert abs(slow.value.time - err.time) <= 1e-3
 
 
@@ -141,7 +141,7 @@ def test_ctrl_c_raises_interrupted_with_the_partial_output(hand_loop, monkeypatc
 def test_rk4_trapezoid_integrals_agree_with_the_dopri_quadratures(hand_loop):
     """Two independent quadratures of the same integrands: RK4 + trapezoid per step and the
     DOPRI5 quadrature states (5th order), over 10 ms of a strongly excited mesh."""
-    rk = integrate(hand_loop, t_end=0.01, dt=5e-7, output_rate=2e3)
+    rk = integrate(hand_loop, method="rk4", t_end=0.01, dt=5e-7, output_rate=2e3)
     au = integrate(hand_loop, t_end=0.01, method="auto", rtol=1e-8, output_rate=2e3)
     assert rk.integrals.shape == au.integrals.shape == (len(INTEGRAL_NAMES), 20)
     for i, name in enumerate(INTEGRAL_NAMES):
@@ -163,7 +163,7 @@ def test_ripple_filter_matches_an_independent_high_pass(hand_loop):
     filter the stored (every step) speed error with SciPy and compare."""
     from scipy import signal
 
-    out = integrate(hand_loop, t_end=0.03, dt=1e-6, output_rate=1e6)
+    out = integrate(hand_loop, method="rk4", t_end=0.03, dt=1e-6, output_rate=1e6)
     y = hand_loop.outputs(out.t, out.x)
     e = y[11]  # gear_speed_error
     w = 2 * math.pi * integ.RIPPLE_CUTOFF_HZ
@@ -209,7 +209,7 @@ def test_memory_is_bounded_in_the_horizon():
 
     def peak(t_end, budget):
         tracemalloc.start()
-        out = integrate(loop, t_end=t_end, dt=1e-4, output_rate=2e3, max_samples=budget)
+        out = integrate(loop, method="rk4", t_end=t_end, dt=1e-4, output_rate=2e3, max_samples=budget)
         result_from_output(loop, out).metrics()
         _, top = tracemalloc.get_traced_memory()
         tracemalloc.stop()
@@ -227,7 +227,7 @@ def test_memory_is_bounded_in_the_horizon():
 
 def test_a_given_rate_beyond_the_budget_is_lowered_with_a_warning(hand_loop):
     with pytest.warns(RuntimeWarning, match=r"storage rate lowered from 100000 Hz to 25000 Hz"):
-        out = integrate(hand_loop, t_end=0.02, dt=1e-6, output_rate=1e5, max_samples=500)
+        out = integrate(hand_loop, method="rk4", t_end=0.02, dt=1e-6, output_rate=1e5, max_samples=500)
     assert out.t.size == 501
     # the merge factor keeps whole seconds on the grid: 3 would be enough here, 4 divides 20 kHz
     assert integ._whole_second_factor(2e4, 3) == 4 and integ._whole_second_factor(2e4, 12) == 16
@@ -263,7 +263,7 @@ def test_a_low_storage_rate_never_lengthens_the_horizon(hand_loop, method):
     ({"max_samples": 3}, r"'max_samples' must be >= 16"),
 ])
 def test_absurd_settings_are_one_line_input_errors(hand_loop, kwargs, match):
-    args = {"t_end": 0.2, "dt": 1e-5, **kwargs}
+    args = {"t_end": 0.2, "dt": 1e-5, "method": "rk4", **kwargs}
     with pytest.raises(InputError, match=match) as info:
         integrate(hand_loop, **args)
     assert "\n" not in str(info.value)
@@ -272,13 +272,14 @@ def test_absurd_settings_are_one_line_input_errors(hand_loop, kwargs, match):
 def test_without_a_compiler_the_vm_gives_the_same_numbers_and_says_what_it_costs(hand_loop, monkeypatch):
     import gearctl.symbolic.codegen as codegen
 
-    compiled = integrate(hand_loop, t_end=5e-4, dt=1e-6, output_rate=1e4)
+    compiled = integrate(hand_loop, method="rk4", t_end=5e-4, dt=1e-6, output_rate=1e4)
     monkeypatch.setattr(codegen, "find_compiler", lambda: None)
     monkeypatch.setattr(integ, "_VM_WARNED", False)
     hand_loop.compiled.clear()
     try:
-        with pytest.warns(RuntimeWarning, match=r"virtual machine, about 5x slower per step"):
-            vm = integrate(hand_loop, t_end=5e-4, dt=1e-6, output_rate=1e4)
+        with pytest.warns(RuntimeWarning,
+                          match=r"virtual machine, about 12x slower per RK4 step.*'--integrator auto'"):
+            vm = integrate(hand_loop, method="rk4", t_end=5e-4, dt=1e-6, output_rate=1e4)
     finally:
         hand_loop.compiled.clear()
     np.testing.assert_allclose(vm.x, compiled.x, rtol=1e-12, atol=1e-15)

@@ -59,7 +59,7 @@ def test_full_rate_metrics_agree_between_the_integrators(pair_of_rates):
 
 def test_means_and_rms_from_the_integrals_match_the_samples_at_full_rate():
     """Storing every step, the trapezoid of the samples is the integrator's own sum."""
-    r = simulate(scenario(case=1, controller="gear", t_end=0.02, dt=2e-6, output_rate=5e5))
+    r = simulate(scenario(case=1, controller="gear", t_end=0.02, method="rk4", dt=2e-6, output_rate=5e5))
     m = r.t[:-1] >= r.steady_start
     dt = np.diff(r.t)
     for name, sig in (("te", r.te), ("torque", r.torque), ("gear_speed_error", r.gear_speed_error)):
@@ -79,8 +79,9 @@ def test_a_horizon_shorter_than_any_window_gives_numbers_or_nan():
     assert math.isnan(s["te_at_1s_rad"])
 
 
-def test_to_arrays_and_from_arrays_round_trip_exactly():
-    r = simulate(scenario(case=3, controller="baseline", t_end=0.01))
+@pytest.mark.parametrize("method", ["rk4", "auto"])  # auto: dt_s is NaN, null in the JSON
+def test_to_arrays_and_from_arrays_round_trip_exactly(method):
+    r = simulate(scenario(case=3, controller="baseline", t_end=0.01, method=method))
     arrays, meta = r.to_arrays()
     assert all(isinstance(v, np.ndarray) and v.dtype != object for v in arrays.values())
     import json
