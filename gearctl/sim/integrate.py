@@ -145,10 +145,10 @@ def compiler_flags() -> tuple[str, ...]:
 
 #: Measured cost of CasADi's virtual machine against the compiled loop, per RK4 step (CPU time
 #: over the first 0.2-1 s of case 1, benchmarks/bench_sim.py on the 2-core development machine:
-#: 10.8-14.3x, e.g. 4.82 vs 0.45 s for the first second), and for the adaptive integrator
-#: (fewer, costlier steps: 6.2-8.6x).
-VM_SLOWDOWN = 12.0
-VM_SLOWDOWN_AUTO = 7.0
+#: 10.8-20.4x, e.g. 4.15 vs 0.24 s for the first second on a quiet machine), and for the adaptive
+#: integrator (fewer, costlier steps: 6.0-9.2x).
+VM_SLOWDOWN = 15.0
+VM_SLOWDOWN_AUTO = 8.0
 _VM_WARNED = False
 
 

@@ -278,7 +278,7 @@ def test_without_a_compiler_the_vm_gives_the_same_numbers_and_says_what_it_costs
     hand_loop.compiled.clear()
     try:
         with pytest.warns(RuntimeWarning,
-                          match=r"virtual machine, about 12x slower per RK4 step.*'--integrator auto'"):
+                          match=r"virtual machine, about 15x slower per RK4 step.*'--integrator auto'"):
             vm = integrate(hand_loop, method="rk4", t_end=5e-4, dt=1e-6, output_rate=1e4)
     finally:
         hand_loop.compiled.clear()
