@@ -10,38 +10,37 @@
 
 from __future__ import annotations
 
-from gearctl.design.pi import (
-    STATUS_MARGINAL,
-    STATUS_NAMES,
-    STATUS_STABLE,
-    STATUS_UNSTABLE,
-    ErrorDynamics,
-    ResponseMetrics,
-    augment_gains,
-    classify_poles,
-    gains_from_damping,
-    gains_from_poles,
-    gains_from_spec,
-    mesh_frequency,
-)
-from gearctl.design.report import (
-    THESIS_KI,
-    THESIS_KP,
-    GainRecommendation,
-    TuneReport,
-    recommend_gains,
-    thesis_design,
-    write_tune_report,
-)
-from gearctl.design.surfaces import (
-    FrequencySweep,
-    GainSurface,
-    ResponseSweep,
-    bode_sweep,
-    gain_grid,
-    gain_surface,
-    impulse_sweep,
-)
+# The submodules are imported on first use (PEP 562): importing gearctl.design.pi from the
+# closed loop's gain set-up must not pull in the report and surface modules (scipy.optimize,
+# python-control) in every process.
+_LAZY = {
+    "STATUS_MARGINAL": "pi",
+    "STATUS_NAMES": "pi",
+    "STATUS_STABLE": "pi",
+    "STATUS_UNSTABLE": "pi",
+    "ErrorDynamics": "pi",
+    "ResponseMetrics": "pi",
+    "augment_gains": "pi",
+    "classify_poles": "pi",
+    "gains_from_damping": "pi",
+    "gains_from_poles": "pi",
+    "gains_from_spec": "pi",
+    "mesh_frequency": "pi",
+    "THESIS_KI": "report",
+    "THESIS_KP": "report",
+    "GainRecommendation": "report",
+    "TuneReport": "report",
+    "recommend_gains": "report",
+    "thesis_design": "report",
+    "write_tune_report": "report",
+    "FrequencySweep": "surfaces",
+    "GainSurface": "surfaces",
+    "ResponseSweep": "surfaces",
+    "bode_sweep": "surfaces",
+    "gain_grid": "surfaces",
+    "gain_surface": "surfaces",
+    "impulse_sweep": "surfaces",
+}
 
 __all__ = [
     "STATUS_MARGINAL",
@@ -71,3 +70,18 @@ __all__ = [
     "thesis_design",
     "write_tune_report",
 ]
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gearctl.design' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"gearctl.design.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -27,14 +27,35 @@ from typing import Any
 
 import numpy as np
 from numpy.lib.mixins import NDArrayOperatorsMixin
-from scipy.linalg import expm, solve_continuous_lyapunov
-from scipy.optimize import brentq
 
 from gearctl._validate import check_finite, check_finite_array, check_int, check_range
 
 # status codes used by single designs and by sweeps (``GainSurface.status``)
 from gearctl.design.closed_forms import STATUS_MARGINAL, STATUS_NAMES, STATUS_STABLE, STATUS_UNSTABLE
 from gearctl.errors import InputError
+
+
+# scipy.linalg/optimize are imported on first use: the closed loop's gain set-up imports this module
+# in every process, and these two cost ~0.65 s of start-up that most commands never need.
+def expm(a: Any) -> Any:
+    """scipy.linalg.expm, imported on first use."""
+    from scipy.linalg import expm as _expm
+
+    return _expm(a)
+
+
+def solve_continuous_lyapunov(a: Any, q: Any) -> Any:
+    """scipy.linalg.solve_continuous_lyapunov, imported on first use."""
+    from scipy.linalg import solve_continuous_lyapunov as _solve
+
+    return _solve(a, q)
+
+
+def brentq(f: Any, a: float, b: float, **kwargs: Any) -> float:
+    """scipy.optimize.brentq, imported on first use."""
+    from scipy.optimize import brentq as _brentq
+
+    return _brentq(f, a, b, **kwargs)
 
 __all__ = [
     "STATUS_MARGINAL",
