@@ -140,7 +140,9 @@ def test_sigint_inside_the_integrator_keeps_finished_points_and_resumes(env, tmp
     """SIGINT while RK4 runs (its progress bar is on screen) in a serial sweep: the truncated run
     is never kept (the integrator raises errors.Interrupted), exit 130, and a rerun resumes."""
     out = tmp_path / "S"
-    horizons = "3s,0.3s" if moment == "first_point" else "0.3s,3s"
+    # the long point must outlast two refreshes of its progress bar on a fast machine (it is
+    # interrupted; the resume runs it whole): 8 s at 1 us, 2-3 s of integration
+    horizons = "8s,0.3s" if moment == "first_point" else "0.3s,8s"
     axes = [a for a in AXES if not a.startswith("integrator.t_end")] + [f"integrator.t_end={horizons}"]
     cmd = [sys.executable, "-m", "gearctl", "sweep", "load.torque=18", *axes, "--executor", "serial",
            "--out", str(out)]
@@ -172,7 +174,7 @@ def test_sigint_inside_the_integrator_keeps_finished_points_and_resumes(env, tmp
     assert resumed.returncode == 0, resumed.stderr
     assert f'"skipped_points": {len(kept)}' in resumed.stdout
     rows = _rows(out)
-    assert sorted(r["integrator.t_end"] for r in rows) == [0.3, 3.0]
+    assert sorted(r["integrator.t_end"] for r in rows) == [0.3, 8.0]
     _check_kept_rows(rows)
 
 
