@@ -646,7 +646,7 @@ class SimulationResult:
             arrays[f"{k}_integral"] = v
         arrays["summary_json"] = np.array(json.dumps(to_jsonable(self.summary())))
         buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
+        _write_npz(buf, arrays)
         with atomic_open(path, "wb") as fh:
             fh.write(buf.getvalue())
         return Path(path)
@@ -674,3 +674,15 @@ class SimulationResult:
         from gearctl.report.plot_sim import save_simulation_figures
 
         return save_simulation_figures(self, directory, fmt=fmt)
+
+
+def _write_npz(fh: Any, arrays: dict[str, Any]) -> None:
+    """An ``.npz`` (``numpy.load`` reads it) deflated at level 1: measured on a 4 s gear-law run,
+    0.38 s CPU and 12.5 MB against ``numpy.savez_compressed``'s 1.09 s and 12.3 MB (level 6) and
+    ``numpy.savez``'s 17.7 MB; a 20 s row of ``gearctl run`` took ~10 s CPU to compress before."""
+    import zipfile
+
+    with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)

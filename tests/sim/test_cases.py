@@ -129,6 +129,12 @@ def test_summary_outputs_and_files(tmp_path):
     with np.load(path) as data:
         np.testing.assert_array_equal(data["te"], res.te)
         assert json.loads(str(data["summary_json"]))["steps"] == 5000
+        for name, value in res.signals.items():  # every signal bit for bit
+            np.testing.assert_array_equal(data[name], value)
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:  # deflated (level 1: docs in sim.result._write_npz)
+        assert {i.compress_type for i in zf.infolist()} == {zipfile.ZIP_DEFLATED}
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
     fig = res.plot()
     assert len(fig.axes) >= 8
