@@ -53,7 +53,7 @@ from gearctl.models.drivetrain import Drivetrain, derive_train
 from gearctl.run.verdict import SPEEDUP
 
 __all__ = ["DAMPING_RATIOS", "SETTLING_S", "STEADY_S", "STIFFNESS_SCALES", "cell_outcome",
-           "is_train_file", "run_train_pipeline", "train_headline", "train_winners"]
+           "is_train_file", "run_train_pipeline", "torque_note", "train_headline", "train_winners"]
 
 #: Mesh damping ratios of the verdict [-] (the pair's).
 DAMPING_RATIOS = (0.03, 0.07, 0.12)
@@ -227,6 +227,35 @@ def train_headline(winners: dict[tuple[float, float], str | None], zetas: Any, s
             f"{n} conditions is {split}{tail} ({cond}).")
 
 
+def torque_note(cells: list[dict[str, Any]], winners: dict[tuple[float, float], str | None]) -> str:
+    """The input torque the winning laws ask over the whole run, beside the baseline's in the same
+    conditions: a smoother output shaft bought with a torque no drive delivers has not won (the
+    verdict itself ranks by ripple among the laws that track; this sentence puts the price beside
+    it). Empty when no cell carries the torque metrics."""
+    def worst(law: str, key: str, conds: set) -> float:
+        vals = [float(c.get("metrics", {}).get(key, math.nan)) for c in cells
+                if c.get("law") == law and (c["damping_ratio"], c["stiffness_scale"]) in conds
+                and c.get("status") == "ok"]
+        vals = [v for v in vals if math.isfinite(v)]
+        return max(vals) if vals else math.nan
+
+    parts = []
+    for law in sorted({w for w in winners.values() if w}):
+        conds = {k for k, w in winners.items() if w == law}
+        rms, peak = worst(law, "rms_input_torque_N_m", conds), worst(law, "peak_input_torque_N_m", conds)
+        if not math.isfinite(rms):
+            continue
+        text = f"{law} up to {rms:.3g} N·m RMS (peak {peak:.3g} N·m)"
+        base = worst("baseline", "rms_input_torque_N_m", conds) if law != "baseline" else math.nan
+        if math.isfinite(base):
+            text += f" where the baseline asks {base:.3g} N·m RMS"
+        parts.append(text)
+    if not parts:
+        return ""
+    return ("Input torque over the whole run in the conditions each law wins: " + "; ".join(parts)
+            + ".")
+
+
 def _geometry(train: Drivetrain) -> dict[str, Any]:
     return train.summary()
 
@@ -333,8 +362,10 @@ def run_train_pipeline(source: str | Path, out: str | Path, *, quick: bool = Fal
             "cells": cells, "damping_ratios": list(zetas), "stiffness_scales": list(scales),
             "winners": [{"damping_ratio": z, "stiffness_scale": s, "law": w}
                         for (z, s), w in sorted(winners.items())],
-            "headline": train_headline(winners, zetas, scales, horizon, quick)}
-        summary["headline"] = summary["verdict"]["headline"]
+            "headline": train_headline(winners, zetas, scales, horizon, quick),
+            "torque_note": torque_note(cells, winners)}
+        summary["headline"] = " ".join(t for t in (summary["verdict"]["headline"],
+                                                   summary["verdict"]["torque_note"]) if t)
         if interrupted:
             raise KeyboardInterrupt
         if not quick:

@@ -40,6 +40,23 @@ def test_winners_rank_only_laws_that_track():
     assert one.startswith("The baseline law makes the output shaft smoothest") and "all 1" in one
 
 
+def test_torque_note_puts_the_winners_torque_beside_the_baselines():
+    def cell(law, ripple, rms, peak, scale):
+        c = _cell(law, ripple, scale=scale)
+        c["metrics"].update(rms_input_torque_N_m=rms, peak_input_torque_N_m=peak)
+        return c
+
+    cells = [cell("baseline", 0.07, 13.5, 20.0, 1.0), cell("output-shaft", 0.01, 805.0, 1e5, 1.0),
+             cell("baseline", 0.07, 13.4, 19.0, 0.9), cell("output-shaft", 0.2, 900.0, 2e5, 0.9)]
+    w = tr.train_winners(cells)
+    assert w == {(0.07, 1.0): "output-shaft", (0.07, 0.9): "baseline"}
+    note = tr.torque_note(cells, w)
+    # the output-shaft law's torque is taken only where it wins (scale 1), beside the baseline's there
+    assert "output-shaft up to 805 N·m RMS (peak 1e+05 N·m) where the baseline asks 13.5 N·m RMS" in note
+    assert "baseline up to 13.4 N·m RMS" in note and "900" not in note
+    assert tr.torque_note([_cell("baseline", 0.07)], {(0.07, 1.0): "baseline"}) == ""
+
+
 def test_ctrl_c_keeps_finished_cells_and_exits_130(tmp_path, monkeypatch, capsys):
     calls = []
 
