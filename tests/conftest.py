@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import os
+import signal
 
 import matplotlib
 import pytest
 
 matplotlib.use("Agg")
 os.environ.setdefault("GEARCTL_QUIET", "1")
+
+# A suite started in the background of a non-interactive shell (``cmd &``, nohup) inherits SIGINT
+# ignored, and so would every gearctl process the Ctrl-C tests start: they would see no Ctrl-C.
+# Give this process Python's own handler back; its children then start with the default one.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 import gearctl
 

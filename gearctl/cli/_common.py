@@ -99,7 +99,7 @@ def add_pair_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--helix-angle", type=Quantity("angle", "--helix-angle"),
                    help=unit_help("angle", "helix angle of the pinion (> 0 right hand; the gear gets "
                                   "the opposite hand); --module and --pressure-angle are then the "
-                                  "normal values (ISO 21771). geometry, stiffness and simulate"))
+                                  "normal values (ISO 21771). geometry, stiffness, derive and simulate"))
     g.add_argument("--profile-shift", type=float, help="pinion profile shift coefficient x1 [-]")
     g.add_argument("--mate-profile-shift", type=float,
                    help="gear profile shift coefficient x2 [-]")

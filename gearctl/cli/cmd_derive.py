@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--float32 needs --discrete (the continuous export is double)")
     if args.prefix is not None and not __import__("re").fullmatch(r"[A-Za-z_]\w*", args.prefix):
         raise InputError(f"'--prefix' must be a C identifier such as gear_ (got {args.prefix!r})")
-    pair = pair_from_args(args)
+    pair = pair_from_args(args, helical=True)  # --helix-angle: the transverse section (docs/symbolic.md)
     n_harm = check_int("--harmonics", args.harmonics, minimum=0, maximum=200)
     if args.mesh_stiffness is not None:
         stiffness = args.mesh_stiffness
@@ -149,6 +149,17 @@ def run(args: argparse.Namespace) -> int:
         "internal_stability": stab.summary(),
         "expressions": {"text": _text_expressions(nf)},
     })
+    if md.get("helical"):  # the transverse values and the static axial mesh force (6-DOF)
+        helical = {"helix_angle_rad": float(pair.helix_angle),
+                   "base_helix_angle_rad": float(pair.base_helix_angle),
+                   "transverse_module_m": float(pair.transverse.pinion.module),
+                   "transverse_pressure_angle_rad": float(pair.transverse.pinion.pressure_angle),
+                   "transverse_contact_ratio": float(pair.transverse_contact_ratio),
+                   "overlap_ratio": float(pair.overlap_ratio),
+                   "total_contact_ratio": float(pair.total_contact_ratio)}
+        if "axial_force" in md:
+            helical["static_axial_force_N"] = float(md["axial_force"](x_op, p_op))
+        summary["helical"] = helical
     if args.latex:
         summary["expressions"]["latex"] = nf.latex()
     if args.emit_c and args.discrete:
@@ -186,6 +197,14 @@ def run(args: argparse.Namespace) -> int:
         + (", ".join(_fmt_complex(z) for z in stab.eigenvalues) if stab.eigenvalues.size else "(none)")
         + f"  -> {stab.classification}",
     ]
+    if "helical" in summary:
+        h = summary["helical"]
+        lines.append(f"helical: beta {np.degrees(h['helix_angle_rad']):.4g} deg (beta_b "
+                     f"{np.degrees(h['base_helix_angle_rad']):.4g} deg), transverse module "
+                     f"{h['transverse_module_m'] * 1e3:.4g} mm, eps_alpha "
+                     f"{h['transverse_contact_ratio']:.4g}, eps_beta {h['overlap_ratio']:.4g}"
+                     + (f", static axial mesh force {h['static_axial_force_N']:.4g} N"
+                        if "static_axial_force_N" in h else ""))
     if nf.notes:
         lines += ["notes:"] + [f"  {n}" for n in nf.notes]
     if args.emit_c:

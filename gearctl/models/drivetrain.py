@@ -187,6 +187,10 @@ class Drivetrain:
         Stated overall ratio; must equal the product of the stage ratios on the path from the
         motor to the load within :data:`RATIO_RTOL`.
     name : str
+    torque_limit : float, optional
+        Peak torque the motor can deliver [N*m] (> 0; default None: unlimited). It does not
+        change the dynamics: the train verdict (:mod:`gearctl.run.train`) flags a law whose
+        requested peak |u| exceeds it and never ranks it, as the pair's ``[drive] torque_limit``.
 
     Raises
     ------
@@ -204,6 +208,7 @@ class Drivetrain:
     load_torque: float = 20.0
     total_ratio: float | None = None
     name: str = "drivetrain"
+    torque_limit: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "bodies", tuple(self.bodies))
@@ -243,6 +248,9 @@ class Drivetrain:
             raise InputError(f"{where}: the load must not sit on the motor body {self.motor!r}")
         object.__setattr__(self, "load_torque", check_finite(f"{where}: load_torque",
                                                              self.load_torque, "N*m"))
+        if self.torque_limit is not None:
+            object.__setattr__(self, "torque_limit", check_positive(
+                f"{where}: torque_limit", self.torque_limit, "N*m"))
         speeds = self.speed_ratios()  # raises for bodies not connected
         if self.total_ratio is not None:
             total = check_positive(f"{where}: total_ratio", self.total_ratio)
@@ -472,6 +480,7 @@ class Drivetrain:
         return {
             "name": self.name, "motor": self.motor, "load": self.load,
             "load_torque_N_m": self.load_torque,
+            "torque_limit_N_m": self.torque_limit,
             "total_ratio": 1.0 / speeds[self.load],
             "bodies": [{"name": b.name, "inertia_kg_m2": b.inertia,
                         "speed_per_motor_speed": speeds[b.name]} for b in self.bodies],

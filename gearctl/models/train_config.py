@@ -8,6 +8,7 @@ Format (quantities take units as strings, a bare number is in the unit given her
     load = "output"              # body carrying the resisting load torque
     load_torque = "60N*m"
     total_ratio = 7.875          # optional: checked against the product of the stage ratios
+    torque_limit = "50N*m"       # optional: the motor's peak torque (the verdict's flag)
     stiffness_model = "iso6336"  # default for every stage (a gearctl.stiffness model)
     damping_ratio = 0.07         # default for every stage
 
@@ -52,7 +53,7 @@ __all__ = ["CENTER_DISTANCE_TOL", "load_train", "train_from_dict"]
 
 #: Largest difference between a stated centre distance and the gears' own [m] (1 micron).
 CENTER_DISTANCE_TOL = 1e-6
-_TRAIN_KEYS = {"name", "motor", "load", "load_torque", "total_ratio", "stiffness_model",
+_TRAIN_KEYS = {"name", "motor", "load", "load_torque", "torque_limit", "total_ratio", "stiffness_model",
                "damping_ratio", "n_harmonics", "bodies", "stages", "shafts"}
 _STAGE_KEYS = {"name", "driver", "driven", "module", "teeth", "face_width", "bore", "ratio",
                "center_distance", "phase", "stiffness_model", "damping_ratio", "damping",
@@ -250,7 +251,9 @@ def train_from_dict(data: Mapping[str, Any], *, stiffness_cache: dict | None = N
         load=str(tr["load"]), shafts=tuple(shafts),
         load_torque=parse_quantity(tr.get("load_torque", 20.0), "torque",
                                    f"train {name!r}: load_torque"),
-        total_ratio=(float(tr["total_ratio"]) if "total_ratio" in tr else None), name=name)
+        total_ratio=(float(tr["total_ratio"]) if "total_ratio" in tr else None), name=name,
+        torque_limit=(parse_quantity(tr["torque_limit"], "torque", f"train {name!r}: torque_limit")
+                      if "torque_limit" in tr else None))
 
 
 def _example_path(text: str) -> Path:

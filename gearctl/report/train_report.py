@@ -43,8 +43,10 @@ def _law_rows(cells: list[dict[str, Any]], with_conditions: bool) -> tuple[list[
                      _cell_metric(c, "gear_tracking_error_max_rad"),
                      _cell_metric(c, "rms_input_torque_N_m"),
                      _cell_metric(c, "peak_input_torque_N_m"),
-                     "yes" if tracks else "no"])
-        classes.append("fail" if c.get("status") != "ok" else ("" if tracks else "notrack"))
+                     ("yes" if tracks else "no")
+                     + ("; peak torque above the limit" if c.get("exceeds_torque_limit") else "")])
+        ok = tracks and not c.get("exceeds_torque_limit")
+        classes.append("fail" if c.get("status") != "ok" else ("" if ok else "notrack"))
     return rows, classes
 
 
@@ -89,15 +91,19 @@ def write_train_report(summary: dict[str, Any], path: str | Path) -> Path:
                 classes[i] = "best"
         page.table(rows, ["damping ratio", "stiffness scale", *_LAW_HEADER],
                    caption="Green: the smoothest law that tracks in its condition; orange: does not "
-                   "track (|output tracking mean| > 0.05 rad or |speed error mean| > 0.1 rad/s).",
+                   "track (|output tracking mean| > 0.05 rad or |speed error mean| > 0.1 rad/s)"
+                   + (f" or asks a peak motor torque above the motor's {v['torque_limit_N_m']:g} N m "
+                      "(not ranked)" if v.get("torque_limit_N_m") else "") + ".",
                    row_classes=classes)
     sc = summary.get("step_check")
     if sc:
         page.heading("Integrator check", 2)
         page.table([[r["law"], r["rtol"], r["ripple_p2p_rad_per_s"], r["rtol_tight"],
-                     r["ripple_p2p_tight_rad_per_s"], r["relative_change"]] for r in sc],
+                     r["ripple_p2p_tight_rad_per_s"], r["relative_change"],
+                     _num(r.get("peak_input_torque_N_m")), _num(r.get("peak_input_torque_tight_N_m"))]
+                    for r in sc],
                    ["law", "rtol", "ripple [rad/s]", "rtol (tight)", "ripple, tight [rad/s]",
-                    "relative change"],
+                    "relative change", "peak motor torque [N m]", "peak, tight [N m]"],
                    caption="The two smoothest laws of the nominal condition (zeta 0.07, scale 1) "
                    "again at a tolerance ten times tighter.")
     cases = summary.get("cases")

@@ -19,7 +19,9 @@ read from a ``[train]`` TOML file. Stages:
     Case 1 for every law over mesh damping ratio :data:`DAMPING_RATIOS` x controller stiffness
     scale :data:`STIFFNESS_SCALES` (the pair's matrix, :mod:`gearctl.run.verdict`, without the
     plant-model axis: each mesh's model is the file's), ranking in every condition only the
-    laws that track (:func:`gearctl.run.results.tracks`). Horizon as the pair's verdict: the
+    laws that track (:func:`gearctl.run.results.tracks`) and, when the train file gives the
+    motor's ``torque_limit``, ask no larger peak motor torque over the whole run
+    (:func:`flag_torque_limit`; the pair's ``[drive] torque_limit`` rule). Horizon as the pair's verdict: the
     run-up :data:`gearctl.run.verdict.SPEEDUP` times faster, :data:`SETTLING_S` of settling and a
     :data:`STEADY_S` steady window. Integrator: the compiled adaptive Dormand-Prince 5(4) at
     :data:`VERDICT_RTOL`, not RK4 at a stable step. Measured on ``two_stage`` (zeta 0.07, scale 1):
@@ -50,10 +52,11 @@ from gearctl._io import atomic_write_json, to_jsonable
 from gearctl._progress import say
 from gearctl.errors import DivergenceError, GearctlError
 from gearctl.models.drivetrain import Drivetrain, derive_train
-from gearctl.run.verdict import SPEEDUP
+from gearctl.run.verdict import SPEEDUP, exceeds_limit
 
 __all__ = ["DAMPING_RATIOS", "SETTLING_S", "STEADY_S", "STIFFNESS_SCALES", "cell_outcome",
-           "is_train_file", "run_train_pipeline", "torque_note", "train_headline", "train_winners"]
+           "flag_torque_limit", "is_train_file", "run_train_pipeline", "torque_limit_note",
+           "torque_note", "train_headline", "train_winners"]
 
 #: Mesh damping ratios of the verdict [-] (the pair's).
 DAMPING_RATIOS = (0.03, 0.07, 0.12)
@@ -181,27 +184,52 @@ def _run_cells(tasks: list[dict[str, Any]], workers: int, desc: str
     return done, False
 
 
+def _peak(cell: dict[str, Any]) -> float:
+    return float(cell.get("metrics", {}).get("peak_input_torque_N_m", math.nan))
+
+
 def _ripple(cell: dict[str, Any]) -> float:
     return float(cell.get("metrics", {}).get("gear_speed_ripple_p2p_rad_per_s", math.nan))
 
 
+def flag_torque_limit(cells: list[dict[str, Any]], limit: float | None) -> int:
+    """Set ``exceeds_torque_limit`` on every cell (in place): an ok cell whose requested peak
+    motor torque |u| over the whole run (``peak_input_torque_N_m``) exceeds ``limit`` [N*m]
+    (the train's ``torque_limit``; None: no cell is flagged). Returns the number flagged.
+
+    The flag is applied to the finished cells, not inside the simulation: the loop has no torque
+    saturation, and a law that needs more than the motor has is not ranked (the pair's
+    ``[drive] torque_limit`` rule, :func:`gearctl.run.verdict.exceeds_limit`)."""
+    n = 0
+    for c in cells:
+        flag = exceeds_limit(str(c.get("status", "")), c.get("metrics", {}) or {}, limit)
+        c["exceeds_torque_limit"] = flag
+        n += flag
+    return n
+
+
 def train_winners(cells: list[dict[str, Any]]) -> dict[tuple[float, float], str | None]:
     """(damping ratio, scale) -> the law with the smallest output-shaft ripple among those that
-    track (None: none tracks); conditions with no finished cell are left out."""
+    track and stay within the motor's torque limit (``exceeds_torque_limit`` not set; None: no
+    such law); conditions with no finished cell are left out."""
     groups: dict[tuple[float, float], list[dict[str, Any]]] = {}
     for c in cells:
         groups.setdefault((c["damping_ratio"], c["stiffness_scale"]), []).append(c)
     out: dict[tuple[float, float], str | None] = {}
     for cond, cs in groups.items():
         ranked = sorted((c for c in cs if c.get("status") == "ok" and c.get("tracks")
+                         and not c.get("exceeds_torque_limit")
                          and math.isfinite(_ripple(c))), key=_ripple)
         out[cond] = ranked[0]["law"] if ranked else None
     return out
 
 
 def train_headline(winners: dict[tuple[float, float], str | None], zetas: Any, scales: Any,
-                   horizon: str, quick: bool = False) -> str:
-    """The answer sentence: which law makes the output shaft smoothest, in how many conditions."""
+                   horizon: str, quick: bool = False, torque_limit: float | None = None) -> str:
+    """The answer sentence: which law makes the output shaft smoothest, in how many conditions
+    (among the laws that track and, with ``torque_limit`` [N*m], stay within it)."""
+    track = ("the laws that track" if torque_limit is None else
+             f"the laws that track within the motor's {torque_limit:g} N·m")
     counts: dict[str, int] = {}
     for w in winners.values():
         counts[w or "none"] = counts.get(w or "none", 0) + 1
@@ -215,15 +243,17 @@ def train_headline(winners: dict[tuple[float, float], str | None], zetas: Any, s
     none = counts.get("none", 0)
     if len(laws) == 1 and not none:
         return (f"{prefix}The {laws[0]} law makes the output shaft smoothest (the smallest "
-                f"output-shaft speed ripple among the laws that track) in all {n} conditions "
+                f"output-shaft speed ripple among {track}) in all {n} conditions "
                 f"({cond}).")
     if not laws:
-        return f"{prefix}No law tracks in any of the {n} conditions ({cond})."
+        return (f"{prefix}No law tracks{'' if torque_limit is None else ' within the torque limit'} "
+                f"in any of the {n} conditions ({cond}).")
     where = {k: ", ".join(f"{z:g}/{s:g}" for (z, s), w in sorted(winners.items()) if w == k)
              for k in laws}
     split = ", ".join(f"the {k} law in {counts[k]} (zeta/scale {where[k]})" for k in laws)
-    tail = f"; in {none} no law tracks" if none else ""
-    return (f"{prefix}No single law is smoothest: among the laws that track, the smoothest in the "
+    tail = (f"; in {none} no law tracks" + ("" if torque_limit is None else " within the limit")
+            if none else "")
+    return (f"{prefix}No single law is smoothest: among {track}, the smoothest in the "
             f"{n} conditions is {split}{tail} ({cond}).")
 
 
@@ -254,6 +284,24 @@ def torque_note(cells: list[dict[str, Any]], winners: dict[tuple[float, float], 
         return ""
     return ("Input torque over the whole run in the conditions each law wins: " + "; ".join(parts)
             + ".")
+
+
+def torque_limit_note(cells: list[dict[str, Any]], limit: float | None) -> str:
+    """One sentence on the laws the motor's torque limit removed from the ranking ('' if none
+    or no limit): which law, in how many conditions, and the smallest peak it asked for."""
+    if limit is None:
+        return ""
+    laws: dict[str, list[float]] = {}
+    for c in cells:
+        if c.get("exceeds_torque_limit"):
+            laws.setdefault(str(c.get("law")), []).append(
+                float(c.get("metrics", {}).get("peak_input_torque_N_m", math.nan)))
+    if not laws:
+        return f"Every law stays within the motor's torque limit of {limit:g} N·m."
+    parts = [f"{law} in {len(p)} (peak {min(map(abs, p)):.3g} N·m or more)"
+             for law, p in sorted(laws.items())]
+    return (f"Not ranked, since they ask more than the motor's torque limit of {limit:g} N·m over "
+            f"the whole run: " + ", ".join(parts) + ".")
 
 
 def _geometry(train: Drivetrain) -> dict[str, Any]:
@@ -328,6 +376,7 @@ def run_train_pipeline(source: str | Path, out: str | Path, *, quick: bool = Fal
                                    "stiffness_scales": list(STIFFNESS_SCALES if not quick else (1.0,)),
                                    "stiffness_models": sorted({getattr(m.stiffness, "model", "?")
                                                                for m in train.meshes}),
+                                   "torque_limit_N_m": train.torque_limit,
                                    "horizon": horizon}}
     base = {"source": source, "speedup": SPEEDUP, "settling": settling, "t_end": t_end,
             "load_knowledge": "nominal", "cache": cache, "method": "auto", "rtol": VERDICT_RTOL}
@@ -349,6 +398,7 @@ def run_train_pipeline(source: str | Path, out: str | Path, *, quick: bool = Fal
                        "stiffness_scale": 1.0} for c in cases for law in laws]
         done, interrupted = _run_cells(case_tasks, workers, "train cases")
         summary["cases"] = [done[i] for i in sorted(done)]
+        flag_torque_limit(summary["cases"], train.torque_limit)
         if interrupted:
             raise KeyboardInterrupt
         zetas = (zeta0,) if quick else DAMPING_RATIOS
@@ -357,14 +407,18 @@ def run_train_pipeline(source: str | Path, out: str | Path, *, quick: bool = Fal
                    for z in zetas for s in scales for law in laws]
         done, interrupted = _run_cells(v_tasks, workers, "train verdict")
         cells = [done[i] for i in sorted(done)]
+        flag_torque_limit(cells, train.torque_limit)
         winners = train_winners(cells)
         summary["verdict"] = {
             "cells": cells, "damping_ratios": list(zetas), "stiffness_scales": list(scales),
+            "torque_limit_N_m": train.torque_limit,
             "winners": [{"damping_ratio": z, "stiffness_scale": s, "law": w}
                         for (z, s), w in sorted(winners.items())],
-            "headline": train_headline(winners, zetas, scales, horizon, quick),
+            "headline": train_headline(winners, zetas, scales, horizon, quick, train.torque_limit),
+            "torque_limit_note": torque_limit_note(cells, train.torque_limit),
             "torque_note": torque_note(cells, winners)}
         summary["headline"] = " ".join(t for t in (summary["verdict"]["headline"],
+                                                   summary["verdict"]["torque_limit_note"],
                                                    summary["verdict"]["torque_note"]) if t)
         if interrupted:
             raise KeyboardInterrupt
@@ -395,7 +449,10 @@ def _step_check(cells: list[dict[str, Any]], base: dict[str, Any], workers: int
         rows.append({"law": c["law"], "rtol": base["rtol"],
                      "ripple_p2p_rad_per_s": _ripple(c), "rtol_tight": base["rtol"] / 10.0,
                      "ripple_p2p_tight_rad_per_s": r_half,
-                     "relative_change": (r_half - _ripple(c)) / _ripple(c)})
+                     "relative_change": (r_half - _ripple(c)) / _ripple(c),
+                     # the peak torque of a model-based law is not converged in the tolerance:
+                     # shown so that a torque-limit flag can be seen to hold at both
+                     "peak_input_torque_N_m": _peak(c), "peak_input_torque_tight_N_m": _peak(done[i])})
     if interrupted:
         raise KeyboardInterrupt
     return rows

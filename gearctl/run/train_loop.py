@@ -290,6 +290,7 @@ class TrainScenario:
 
 def _train_key(train: Drivetrain) -> dict[str, Any]:
     s = train.summary()
+    s.pop("torque_limit_N_m", None)  # the verdict's flag, not the dynamics: cells stay shared
     s["stiffness"] = [getattr(m.stiffness, "model", repr(m.stiffness)) for m in train.meshes]
     s["stiffness_mean"] = [float(getattr(m.stiffness, "mean", math.nan)) for m in train.meshes]
     s["damping"] = [(m.damping, m.damping_ratio) for m in train.meshes]

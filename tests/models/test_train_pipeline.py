@@ -57,6 +57,50 @@ def test_torque_note_puts_the_winners_torque_beside_the_baselines():
     assert tr.torque_note([_cell("baseline", 0.07)], {(0.07, 1.0): "baseline"}) == ""
 
 
+def test_a_law_above_the_motors_torque_limit_is_not_ranked():
+    def cell(law, ripple, peak, scale=1.0, status="ok"):
+        c = _cell(law, ripple, scale=scale, status=status)
+        if status == "ok":
+            c["metrics"].update(rms_input_torque_N_m=10.0, peak_input_torque_N_m=peak)
+        return c
+
+    cells = [cell("baseline", 0.07, 30.0), cell("output-shaft", 0.01, -1.9e4),
+             cell("baseline", 0.07, 30.0, 0.9), cell("output-shaft", 0.05, 49.9, 0.9),
+             cell("intermediate", math.nan, 1e9, 0.9, status="diverged")]
+    assert tr.flag_torque_limit(cells, None) == 0  # no limit: nothing flagged, smoothest wins
+    assert tr.train_winners(cells)[(0.07, 1.0)] == "output-shaft"
+    assert tr.flag_torque_limit(cells, 50.0) == 1  # |peak| counts; a diverged cell is not flagged
+    assert [c["exceeds_torque_limit"] for c in cells] == [False, True, False, False, False]
+    w = tr.train_winners(cells)
+    assert w == {(0.07, 1.0): "baseline", (0.07, 0.9): "output-shaft"}
+    text = tr.train_headline(w, (0.07,), (0.9, 1.0), "h", torque_limit=50.0)
+    assert "among the laws that track within the motor's 50 N·m" in text
+    note = tr.torque_limit_note(cells, 50.0)
+    assert note.startswith("Not ranked") and "output-shaft in 1 (peak 1.9e+04 N·m or more)" in note
+    assert tr.torque_limit_note(cells, None) == ""
+    assert "Every law stays within" in tr.torque_limit_note(cells[:1], 50.0)
+
+
+def test_torque_limit_in_a_train_file_is_validated_and_leaves_the_cells_alone(tmp_path, capsys):
+    from gearctl.models.train_config import load_train
+    from gearctl.run.train_loop import TrainScenario
+
+    text = (EXAMPLES / "two_stage.toml").read_text()
+    base = load_train(EXAMPLES / "two_stage.toml")
+    lines = [ln for ln in text.splitlines() if not ln.startswith("torque_limit")]
+    free = tmp_path / "free.toml"
+    free.write_text("\n".join(lines))
+    unlimited = load_train(free)
+    assert unlimited.torque_limit is None and base.torque_limit is not None
+    # the limit is the verdict's flag, not the dynamics: the cells' cache keys are the same
+    assert TrainScenario(base, law="baseline").key() == TrainScenario(unlimited, law="baseline").key()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("\n".join(lines).replace("load_torque =", 'torque_limit = "-5N*m"\nload_torque ='))
+    assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "torque_limit" in err and "> 0" in err, err
+
+
 def test_ctrl_c_keeps_finished_cells_and_exits_130(tmp_path, monkeypatch, capsys):
     calls = []
 

@@ -199,8 +199,28 @@ def test_cli_helical_json_and_errors(capsys):
     assert geo["helix_angle_rad"] == pytest.approx(BETA)
     assert geo["pinion"]["hand"] == "right" and geo["gear"]["hand"] == "left"
     assert geo["overlap_ratio"] == pytest.approx(20e-3 * math.sin(BETA) / (math.pi * 4e-3))
-    for argv in (["derive", "--helix-angle", "15deg"], ["stiffness", "--slices", "8"],
+    for argv in (["derive", "--helix-angle", "50deg"], ["stiffness", "--slices", "8"],
                  ["geometry", "--helix-angle", "50deg"]):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.startswith("error: ") and err.count("\n") == 1
+
+
+def test_cli_derive_helical_pair(capsys):
+    """derive --helix-angle: the transverse values, eps_beta, and the static axial mesh force of the
+    6-DOF model against its closed form F_a = T2 tan(beta_b) / r_b2 (transverse base radius)."""
+    argv = ["derive", "--helix-angle", "15deg", "--mesh-stiffness", "1.5e8N/m", "--load", "20N*m",
+            "--json", "-q"]
+    assert main([*argv, "--model", "6dof"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    pair = HelicalPair.from_spur(gearctl.default_pair(), BETA)
+    h = out["helical"]
+    assert h["helix_angle_rad"] == pytest.approx(BETA)
+    assert h["transverse_module_m"] == pytest.approx(pair.pinion.module / math.cos(BETA))
+    assert h["overlap_ratio"] == pytest.approx(pair.overlap_ratio)
+    rb2 = pair.transverse.gear.base_radius
+    assert h["static_axial_force_N"] == pytest.approx(20.0 * math.tan(pair.base_helix_angle) / rb2,
+                                                      rel=1e-9)
+    assert out["relative_degree"] == 2 and out["n_internal"] == 14  # 16 states with z1, z2
+    assert main(["derive", "--mesh-stiffness", "1.5e8N/m", "--json", "-q"]) == 0
+    assert "helical" not in json.loads(capsys.readouterr().out)  # a spur pair has no such block
