@@ -35,7 +35,10 @@ def _law_rows(cells: list[dict[str, Any]], with_conditions: bool) -> tuple[list[
         tracks = bool(c.get("tracks"))
         head = ([c.get("damping_ratio"), c.get("stiffness_scale")] if with_conditions
                 else [c.get("case")])
-        rows.append([*head, c.get("law"), c.get("status"),
+        status = str(c.get("status"))
+        if c.get("retried_rtol"):  # diverged at the verdict's tolerance, run again tighter
+            status += f" (rtol {c['retried_rtol']:g}; diverged at the first)"
+        rows.append([*head, c.get("law"), status,
                      _cell_metric(c, "gear_speed_ripple_p2p_rad_per_s"),
                      _cell_metric(c, "gear_tracking_error_steady_mean_rad"),
                      _cell_metric(c, "gear_speed_error_steady_mean_rad_per_s"),

@@ -33,7 +33,9 @@ read from a ``[train]`` TOML file. Stages:
     have ranked the output-shaft law behind the baseline by the step's error alone.
 ``step_check``
     The winner and the runner-up of the nominal condition again at a tolerance ten times
-    tighter: the verdict's ripple must not be an artefact of the integrator.
+    tighter: the verdict's ripple must not be an artefact of the integrator. Likewise every
+    cell of ``cases`` and ``verdict`` that diverged is run again at a tenth of the tolerance
+    before it is called diverged (:func:`_retry_diverged`).
 
 The cells run in parallel (:func:`gearctl._pool.run_tasks`) and are cached
 (:class:`gearctl._cache.ResultCache`, namespace ``run-train``); Ctrl-C keeps the finished cells,
@@ -182,6 +184,35 @@ def _run_cells(tasks: list[dict[str, Any]], workers: int, desc: str
     except KeyboardInterrupt:
         return done, True
     return done, False
+
+
+def _tenth(rtol: float) -> float:
+    """A tenth of a tolerance, without the binary tail (1e-5 / 10 is 1.0000000000000002e-06)."""
+    return float(f"{rtol / 10.0:.12g}")
+
+
+def _retry_diverged(tasks: list[dict[str, Any]], done: dict[int, dict[str, Any]], workers: int,
+                    desc: str) -> bool:
+    """Run every diverged cell of ``done`` again at a tenth of its tolerance (in place).
+
+    A divergence of the adaptive integrator at a loose tolerance can be the integrator's, not
+    the loop's: measured on ``two_stage``, the output-shaft law at zeta 0.03, scale 1 diverges at
+    0.084 s at rtol 1e-5 and runs to the end at 1e-6 (ripple 0.00955 rad/s). A retry that
+    finishes replaces the cell (``retried_rtol`` says at which tolerance; the first outcome is
+    kept in ``first_attempt``); one that diverges again leaves the cell diverged, now at both
+    tolerances (``retried_rtol`` set, status still 'diverged'). Returns True on Ctrl-C."""
+    idx = [i for i in sorted(done) if done[i].get("status") == "diverged"]
+    if not idx:
+        return False
+    retry = [{**tasks[i], "rtol": _tenth(tasks[i]["rtol"])} for i in idx]
+    again, interrupted = _run_cells(retry, workers, desc + " (diverged: tighter tolerance)")
+    for j, i in enumerate(idx):
+        if j not in again:
+            continue
+        first = {k: done[i].get(k) for k in ("status", "diagnosis", "divergence_time_s")}
+        cell = again[j] if again[j].get("status") in ("ok", "diverged") else done[i]
+        done[i] = {**cell, "retried_rtol": retry[j]["rtol"], "first_attempt": first}
+    return interrupted
 
 
 def _peak(cell: dict[str, Any]) -> float:
@@ -397,6 +428,7 @@ def run_train_pipeline(source: str | Path, out: str | Path, *, quick: bool = Fal
         case_tasks = [{**base, "law": law, "case": c, "damping_ratio": None,
                        "stiffness_scale": 1.0} for c in cases for law in laws]
         done, interrupted = _run_cells(case_tasks, workers, "train cases")
+        interrupted = interrupted or _retry_diverged(case_tasks, done, workers, "train cases")
         summary["cases"] = [done[i] for i in sorted(done)]
         flag_torque_limit(summary["cases"], train.torque_limit)
         if interrupted:
@@ -406,6 +438,7 @@ def run_train_pipeline(source: str | Path, out: str | Path, *, quick: bool = Fal
         v_tasks = [{**base, "law": law, "case": 1, "damping_ratio": z, "stiffness_scale": s}
                    for z in zetas for s in scales for law in laws]
         done, interrupted = _run_cells(v_tasks, workers, "train verdict")
+        interrupted = interrupted or _retry_diverged(v_tasks, done, workers, "train verdict")
         cells = [done[i] for i in sorted(done)]
         flag_torque_limit(cells, train.torque_limit)
         winners = train_winners(cells)
@@ -439,7 +472,7 @@ def _step_check(cells: list[dict[str, Any]], base: dict[str, Any], workers: int
                and c.get("status") == "ok" and c.get("tracks")]
     ranked = sorted(nominal, key=_ripple)[:2]
     tasks = [{**base, "law": c["law"], "case": 1, "damping_ratio": 0.07, "stiffness_scale": 1.0,
-              "rtol": base["rtol"] / 10.0} for c in ranked]
+              "rtol": _tenth(base["rtol"])} for c in ranked]
     done, interrupted = _run_cells(tasks, workers, "train step check")
     rows = []
     for i, c in enumerate(ranked):
@@ -447,7 +480,7 @@ def _step_check(cells: list[dict[str, Any]], base: dict[str, Any], workers: int
             continue
         r_half = _ripple(done[i])
         rows.append({"law": c["law"], "rtol": base["rtol"],
-                     "ripple_p2p_rad_per_s": _ripple(c), "rtol_tight": base["rtol"] / 10.0,
+                     "ripple_p2p_rad_per_s": _ripple(c), "rtol_tight": _tenth(base["rtol"]),
                      "ripple_p2p_tight_rad_per_s": r_half,
                      "relative_change": (r_half - _ripple(c)) / _ripple(c),
                      # the peak torque of a model-based law is not converged in the tolerance:

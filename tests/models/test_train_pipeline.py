@@ -101,6 +101,36 @@ def test_torque_limit_in_a_train_file_is_validated_and_leaves_the_cells_alone(tm
     assert err.startswith("error: ") and "torque_limit" in err and "> 0" in err, err
 
 
+def test_a_cell_that_diverges_is_run_again_at_a_tighter_tolerance(tmp_path, monkeypatch):
+    calls = []
+
+    def fake(task):
+        calls.append((task["law"], task["rtol"]))
+        if task["law"] == "output-shaft" and task["rtol"] > 5e-6:  # the loose tolerance's failure
+            return {**_cell(task["law"], math.nan, status="diverged"), "case": task["case"],
+                    "damping_ratio": task["damping_ratio"], "diagnosis": "diverged at t = 0.08 s"}
+        if task["law"] == "intermediate":  # diverges at every tolerance
+            return {**_cell(task["law"], math.nan, status="diverged"), "case": task["case"],
+                    "damping_ratio": task["damping_ratio"]}
+        r = 0.01 if task["law"] == "output-shaft" else 0.07
+        return {**_cell(task["law"], r), "case": task["case"], "damping_ratio": task["damping_ratio"]}
+
+    monkeypatch.setattr(tr, "cell_outcome", fake)
+    monkeypatch.setattr(tr, "default_workers", lambda: 1)
+    monkeypatch.setattr(tr, "_normal_forms", lambda train: [])
+    s = tr.run_train_pipeline("two_stage", tmp_path / "o", quick=True,
+                              laws=["baseline", "output-shaft", "intermediate"])
+    (c,) = [c for c in s["verdict"]["cells"] if c["law"] == "output-shaft"]
+    assert c["status"] == "ok" and c["retried_rtol"] == pytest.approx(tr.VERDICT_RTOL / 10)
+    assert c["first_attempt"]["status"] == "diverged"
+    (d,) = [c for c in s["verdict"]["cells"] if c["law"] == "intermediate"]
+    assert d["status"] == "diverged" and d["retried_rtol"] == pytest.approx(tr.VERDICT_RTOL / 10)
+    assert s["verdict"]["winners"] == [{"damping_ratio": 0.07, "stiffness_scale": 1.0,
+                                        "law": "output-shaft"}]
+    assert ("baseline", pytest.approx(tr.VERDICT_RTOL / 10)) not in calls  # only diverged cells
+    assert "rtol 1e-06; diverged at the first" in (tmp_path / "o" / "report.html").read_text()
+
+
 def test_ctrl_c_keeps_finished_cells_and_exits_130(tmp_path, monkeypatch, capsys):
     calls = []
 
