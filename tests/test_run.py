@@ -124,6 +124,13 @@ def test_rows_carry_status_tracking_and_metrics(tiny_run):
 
     with np.load(out / "simulation" / "case1_gear.npz") as npz:
         assert npz["t"][-1] == pytest.approx(1.5, rel=1e-3)
+    # the rows' files are written while the other rows run (a background thread): every row
+    # names its file, the file is complete, and nothing half-written is left
+    for r in rows:
+        assert r["file"] == f"simulation/case1_{r['controller']}.npz"
+        with np.load(out / r["file"]) as npz:
+            assert json.loads(str(npz["summary_json"]))["t_end_s"] == pytest.approx(r["t_end_s"])
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
 
 
 def test_verdict_matrix_rows_in_summary(tiny_run):

@@ -378,12 +378,13 @@ class StageInterrupted(KeyboardInterrupt):
         self.result = result
 
 
-def run_task_list(run: Run, tasks: list[SimTask], workers: int, desc: str
-                  ) -> tuple[dict[int, TaskOutcome], bool]:
+def run_task_list(run: Run, tasks: list[SimTask], workers: int, desc: str,
+                  on_outcome: Any = None) -> tuple[dict[int, TaskOutcome], bool]:
     """Run ``tasks`` in ``workers`` processes; return (index -> outcome, interrupted).
 
     A worker that died or raised is a ``failed`` outcome with the exception's type. Ctrl-C stops
     the pool; the outcomes that finished are returned with ``interrupted = True``.
+    ``on_outcome(i, outcome)``, if given, is called as each outcome arrives (cache hits first).
     """
     from gearctl._pool import run_tasks
     from gearctl.run.simulation import cached_outcome
@@ -399,6 +400,8 @@ def run_task_list(run: Run, tasks: list[SimTask], workers: int, desc: str
             if hit is not None:
                 outcomes[i] = hit
                 run.say(outcome_line(label(i), hit))
+                if on_outcome is not None:
+                    on_outcome(i, hit)
         todo = [i for i in range(len(tasks)) if i not in outcomes]
         n_workers = max(1, min(workers, len(todo)))
         for j, ok, value in run_tasks(run_task, [tasks[i] for i in todo], n_workers, desc=desc):
@@ -409,6 +412,8 @@ def run_task_list(run: Run, tasks: list[SimTask], workers: int, desc: str
                 value = TaskOutcome("failed", f"{type(value).__name__}: {value}", type(value).__name__)
             outcomes[i] = value
             run.say(outcome_line(label(i), value))
+            if on_outcome is not None:
+                on_outcome(i, value)
     except KeyboardInterrupt:
         return outcomes, True
     return outcomes, False
@@ -438,8 +443,15 @@ def stage_simulation(run: Run, geometry: GeometryResult, stiffness: StiffnessRes
     cfg = replace_integrator(cfg, dt=dt, output_rate=storage_rate(cfg, geometry.pair))
     tasks = _tasks(run, cfg, curves, design)
     workers = 1 if run.quick else min(len(tasks), cfg.simulation.workers)
-    outcomes, interrupted = run_task_list(run, tasks, workers, "simulation")
+    writer = _RowWriter(run)
+    try:
+        outcomes, interrupted = run_task_list(run, tasks, workers, "simulation",
+                                              on_outcome=lambda i, o: writer.submit(tasks[i], o))
+    finally:
+        written = writer.finish()  # every submitted file complete (each is written atomically)
     rows = [row_from_outcome(tasks[i], outcomes[i]) for i in range(len(tasks)) if i in outcomes]
+    for r in rows:
+        r.file = written.get((r.case, r.label), "")
     best, verdict = headline(rows, cfg.simulation.cases)
     result = SimulationStageResult(rows, plant, ctrl, cfg.integrator.method, dt, cfg.integrator.t_end,
                                    cfg.integrator.output_rate, cfg.controller.damping_ratio, best, verdict,
@@ -494,10 +506,46 @@ def _slug(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9.+]+", "-", label).strip("-")
 
 
+def _row_file(case: int, label: str) -> str:
+    return f"simulation/case{case}_{_slug(label)}.npz"
+
+
+class _RowWriter:
+    """Writes each finished row's ``simulation/case<N>_<label>.npz`` in a background thread as
+    its outcome arrives, so that the compression (zlib releases the GIL) overlaps the rows still
+    running instead of following them: measured on the default run (quiet 2-core machine), the
+    parent spent ~30 s compressing 11 rows one after the other after the last simulation."""
+
+    def __init__(self, run: Run):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.run = run
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gearctl-npz")
+        self.futures: dict[tuple[int, str], Any] = {}
+
+    def submit(self, task: SimTask, out: TaskOutcome) -> None:
+        if out.result is None:
+            return
+        rel = _row_file(task.case, task.label)
+        path = self.run.out_dir / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.futures[(task.case, task.label)] = self.pool.submit(out.result.to_npz, path)
+
+    def finish(self) -> dict[tuple[int, str], str]:
+        """Wait for every write; (case, label) -> the relative path of each file written. A
+        failed write raises (as a write in the stage itself would)."""
+        self.pool.shutdown(wait=True)
+        written: dict[tuple[int, str], str] = {}
+        for (case, label), fut in self.futures.items():
+            self.run.track(fut.result())
+            written[(case, label)] = _row_file(case, label)
+        return written
+
+
 def _write_simulation(run: Run, result: SimulationStageResult) -> None:
     for r in result.rows:
-        if r.result is not None:
-            rel = f"simulation/case{r.case}_{_slug(r.label)}.npz"
+        if r.result is not None and not r.file:  # not written by the stage's _RowWriter
+            rel = _row_file(r.case, r.label)
             path = run.out_dir / rel
             path.parent.mkdir(parents=True, exist_ok=True)
             run.track(r.result.to_npz(path))
