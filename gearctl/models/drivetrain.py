@@ -37,7 +37,7 @@ import numpy as np
 
 from gearctl._validate import check_finite, check_positive, check_range
 from gearctl.errors import InputError
-from gearctl.models._common import PairConstants, mesh_damping, stiffness_expression
+from gearctl.models._common import PairConstants, mesh_damping, spur_section, stiffness_expression
 from gearctl.symbolic.underactuated import UnderactuatedSystem
 
 __all__ = ["Body", "Drivetrain", "Mesh", "Shaft", "derive_train", "drivetrain_from_pair"]
@@ -145,7 +145,8 @@ class Mesh:
 
     def __post_init__(self) -> None:
         _check_name("mesh", self.name)
-        if not (hasattr(self.pair, "pinion") and hasattr(self.pair.pinion, "base_radius")):
+        if not (hasattr(self.pair, "pinion")
+                and hasattr(getattr(spur_section(self.pair), "pinion", None), "base_radius")):
             raise InputError(f"stage {self.name!r}: 'pair' must be a gearctl.geometry.GearPair "
                              f"(got {type(self.pair).__name__})")
         if self.driver == self.driven:
@@ -158,6 +159,18 @@ class Mesh:
     def ratio(self) -> float:
         """Speed ratio z_driven / z_driver [-]."""
         return self.pair.gear.teeth / self.pair.pinion.teeth
+
+    @property
+    def section(self) -> Any:
+        """The spur pair the torsional equations use: ``pair`` itself, or the transverse section
+        of a :class:`~gearctl.geometry.HelicalPair` (transverse base radii, the gears' inertias;
+        :func:`gearctl.models._common.spur_section`)."""
+        return spur_section(self.pair)
+
+    @property
+    def helical(self) -> bool:
+        """Whether this stage is a helical mesh."""
+        return self.section is not self.pair
 
 
 def _check_name(kind: str, name: Any) -> None:
@@ -269,6 +282,25 @@ class Drivetrain:
         raise InputError(f"train {self.name!r}: no body {name!r} (bodies: "
                          f"{[b.name for b in self.bodies]})")
 
+    def power_path(self) -> tuple[str, ...]:
+        """Names of the stages (and shafts) on the chain from the motor to the load body, in order
+        (a depth-first search over the meshes and shafts; the trains here are chains)."""
+        links: list[tuple[str, str, str]] = []
+        for m in self.meshes:
+            links += [(m.driver, m.driven, m.name), (m.driven, m.driver, m.name)]
+        for sh in self.shafts:
+            links += [(sh.bodies[0], sh.bodies[1], sh.name), (sh.bodies[1], sh.bodies[0], sh.name)]
+        stack: list[tuple[str, tuple[str, ...], frozenset[str]]] = [
+            (self.motor, (), frozenset({self.motor}))]
+        while stack:
+            body, path, seen = stack.pop()
+            if body == self.load:
+                return path
+            for a, b, name in links:
+                if a == body and b not in seen:
+                    stack.append((b, (*path, name), seen | {b}))
+        return ()
+
     def speed_ratios(self) -> dict[str, float]:
         """Kinematic speed of every body per unit motor speed [-] (rigid teeth and shafts).
 
@@ -379,7 +411,7 @@ class Drivetrain:
         deltas = {}
         for j, m in enumerate(self.meshes):
             a, b = idx[m.driver], idx[m.driven]
-            ra, rb = float(m.pair.pinion.base_radius), float(m.pair.gear.base_radius)
+            ra, rb = float(m.section.pinion.base_radius), float(m.section.gear.base_radius)
             period = 2.0 * math.pi / m.pair.pinion.teeth
             try:
                 K, k_mean, k_desc = stiffness_expression(m.stiffness, q[a], phi_sym[j],
@@ -493,8 +525,31 @@ class Drivetrain:
                         "center_distance_m": m.pair.center_distance,
                         "contact_ratio": m.pair.contact_ratio,
                         "mesh_period_rad": 2.0 * math.pi / m.pair.pinion.teeth,
-                        "phase_rad": m.phase} for m in self.meshes],
+                        "phase_rad": m.phase, **_helical_summary(self, m, speeds)}
+                       for m in self.meshes],
         }
+
+
+def _helical_summary(train: Drivetrain, m: Mesh, speeds: dict[str, float]) -> dict[str, Any]:
+    """A helical stage's transverse values, overlap and total contact ratios and, for a stage on
+    the motor-to-load path, the static axial mesh force under the train's load: F_a = F tan
+    beta_b, F = T_L |w_load / w_driven| / r_b,driven (rigid train, no losses: the load's power
+    flows through the stage). {} for a spur stage."""
+    if not m.helical:
+        return {}
+    pair = m.pair
+    beta_b = float(pair.base_helix_angle)
+    out = {"helix_angle_rad": float(pair.pinion.helix_angle),
+           "base_helix_angle_rad": beta_b,
+           "transverse_module_m": float(m.section.pinion.module),
+           "transverse_pressure_angle_rad": float(m.section.pinion.pressure_angle),
+           "overlap_ratio": float(pair.overlap_ratio),
+           "total_contact_ratio": float(pair.total_contact_ratio)}
+    if m.name in train.power_path():
+        force = abs(train.load_torque * speeds[train.load] / speeds[m.driven]) / float(
+            m.section.gear.base_radius)
+        out["static_axial_force_N"] = force * math.tan(beta_b)
+    return out
 
 
 def drivetrain_from_pair(pair: Any, stiffness: Any, damping: float | None = None,
@@ -506,8 +561,8 @@ def drivetrain_from_pair(pair: Any, stiffness: Any, damping: float | None = None
     (states theta1, theta2, dtheta1, dtheta2; parameters T2, s, phi1).
     """
     try:
-        J1 = float(pair.pinion.polar_moment_of_inertia)
-        J2 = float(pair.gear.polar_moment_of_inertia)
+        J1 = float(spur_section(pair).pinion.polar_moment_of_inertia)
+        J2 = float(spur_section(pair).gear.polar_moment_of_inertia)
     except AttributeError:
         raise InputError(f"'pair' must be a gearctl.geometry.GearPair (got {type(pair).__name__})"
                          ) from None

@@ -27,6 +27,8 @@ Format (quantities take units as strings, a bare number is in the unit given her
     ratio = 2.5                  # optional: checked against teeth[1] / teeth[0]
     center_distance = "105mm"    # optional: checked against the gears' own distance
     phase = "0rad"               # optional stiffness phase
+    helix_angle = "15deg"        # optional: a helical stage (driver's hand; or [b, -b] signed);
+                                 # module and pressure angle are then the normal values
 
     [[train.shafts]]             # optional torsional springs between two bodies
     name = "output-coupling"
@@ -77,12 +79,13 @@ def _pair_value(where: str, key: str, value: Any) -> tuple[Any, Any]:
     return value, value
 
 
-def _check_helix(where: str, value: Any) -> None:
-    """A stage's ``helix_angle``: one value, or signed [driver, driven] (right hand > 0, ISO 21771).
+def _check_helix(where: str, value: Any) -> float:
+    """A stage's ``helix_angle``: one value (the driver's; the driven gear gets the opposite
+    hand), or signed [driver, driven] (right hand > 0, ISO 21771). Returns the driver's signed
+    helix angle [rad] (0: a spur stage).
 
     The two gears of an external helical mesh have equal helix angles of opposite hands; a pair
-    of the same hand or of different angles is refused naming the stage. Helical stages are not
-    simulated in trains yet, so any non-zero angle is refused after that check.
+    of the same hand or of different angles is refused naming the stage.
     """
     import math as _m
 
@@ -98,9 +101,7 @@ def _check_helix(where: str, value: Any) -> None:
             raise InputError(f"{where}: mismatched helix angles {_m.degrees(abs(b1)):g} deg "
                              f"(driver) and {_m.degrees(abs(b2)):g} deg (driven) -- the gears of "
                              f"one parallel-axis mesh need one helix angle")
-    if b1 or b2:
-        raise InputError(f"{where}: helical stages are not supported in trains yet (helix_angle "
-                         f"must be 0)")
+    return float(b1)  # its range is HelicalGear's to check (the message names the stage)
 
 
 def _stage_pair(where: str, st: Mapping[str, Any]) -> Any:
@@ -109,8 +110,7 @@ def _stage_pair(where: str, st: Mapping[str, Any]) -> Any:
     for key in ("module", "teeth", "face_width"):
         if key not in st:
             raise InputError(f"{where}: missing '{key}'")
-    if "helix_angle" in st:
-        _check_helix(where, st["helix_angle"])
+    beta = _check_helix(where, st["helix_angle"]) if "helix_angle" in st else 0.0
     m1, m2 = (parse_quantity(v, "length", f"{where}: module") for v in
               _pair_value(where, "module", st["module"]))
     if not math.isclose(m1, m2, rel_tol=1e-9):
@@ -133,13 +133,18 @@ def _stage_pair(where: str, st: Mapping[str, Any]) -> Any:
                      profile_shift=x1, bore_diameter=d1, name=f"{st.get('name')}-driver"),
             SpurGear(module=m2, teeth=teeth[1], face_width=b2, pressure_angle=pa,
                      profile_shift=x2, bore_diameter=d2, name=f"{st.get('name')}-driven"))
+        if beta:  # the gears above are the normal sections (ISO 21771: module and pressure
+            from gearctl.geometry import HelicalPair  # angle are the normal values)
+
+            pair = HelicalPair.from_spur(pair, beta)
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
     if "center_distance" in st:
         a = parse_quantity(st["center_distance"], "length", f"{where}: center_distance")
         if abs(a - pair.center_distance) > CENTER_DISTANCE_TOL:
+            helix = f", beta {math.degrees(abs(beta)):g} deg" if beta else ""
             raise InputError(f"{where}: center_distance {a * 1e3:.6g} mm does not match its gears "
-                             f"(m {m1 * 1e3:g} mm, z {teeth[0]}/{teeth[1]}: "
+                             f"(m {m1 * 1e3:g} mm, z {teeth[0]}/{teeth[1]}{helix}: "
                              f"{pair.center_distance * 1e3:.6g} mm)")
     if "ratio" in st:
         stated = float(st["ratio"])
@@ -164,6 +169,7 @@ def train_from_dict(data: Mapping[str, Any], *, stiffness_cache: dict | None = N
     -------
     Drivetrain
     """
+    from gearctl.models._common import spur_section
     from gearctl.stiffness import MODELS, mesh_stiffness
 
     if "train" not in data:
@@ -209,10 +215,11 @@ def train_from_dict(data: Mapping[str, Any], *, stiffness_cache: dict | None = N
             n_harmonics=n_harm))
     gear_inertia: dict[str, float] = {}
     for kw in meshes_kw:
+        section = spur_section(kw["pair"])  # a helical gear's inertia is its section's
         gear_inertia[kw["driver"]] = gear_inertia.get(kw["driver"], 0.0) + float(
-            kw["pair"].pinion.polar_moment_of_inertia)
+            section.pinion.polar_moment_of_inertia)
         gear_inertia[kw["driven"]] = gear_inertia.get(kw["driven"], 0.0) + float(
-            kw["pair"].gear.polar_moment_of_inertia)
+            section.gear.polar_moment_of_inertia)
     bodies = []
     for i, bt in enumerate(bodies_t):
         bt = _table(f"train {name!r}, body {i + 1}", bt, {"name", "extra_inertia"})

@@ -170,8 +170,8 @@ def simulate_train(train: Drivetrain, controlled: str = "output-shaft", *, profi
     te = {}
     for m in train.meshes:
         a, b = idx[m.driver], idx[m.driven]
-        delta = m.pair.pinion.base_radius * xs[:, a] - m.pair.gear.base_radius * xs[:, b]
-        te[m.name] = -delta / m.pair.gear.base_radius
+        delta = m.section.pinion.base_radius * xs[:, a] - m.section.gear.base_radius * xs[:, b]
+        te[m.name] = -delta / m.section.gear.base_radius
     nb = len(train.bodies)
     w_out = xs[:, nb + idx[train.load]]
     w_ref = profile.evaluate(ts, 1) * system.metadata["speed_ratios"][train.load]

@@ -132,10 +132,13 @@ def write_train_report(summary: dict[str, Any], path: str | Path) -> Path:
     if g:
         page.heading("Stages", 2)
         page.table([[s["name"], f"{s['driver']} -> {s['driven']}", f"{s['teeth'][0]}/{s['teeth'][1]}",
-                     s["ratio"], s["module_m"] * 1e3, s["center_distance_m"] * 1e3,
-                     s["contact_ratio"], s["mesh_period_rad"]] for s in g.get("stages", [])],
-                   ["stage", "bodies", "teeth", "ratio", "module [mm]", "centre distance [mm]",
-                    "contact ratio", "mesh period [rad]"],
+                     s["ratio"], s["module_m"] * 1e3,
+                     math.degrees(s.get("helix_angle_rad", 0.0)), s["center_distance_m"] * 1e3,
+                     s["contact_ratio"], s.get("overlap_ratio", 0.0), s.get("static_axial_force_N"),
+                     s["mesh_period_rad"]] for s in g.get("stages", [])],
+                   ["stage", "bodies", "teeth", "ratio", "module (normal) [mm]",
+                    "helix angle [deg]", "centre distance [mm]", "transverse contact ratio",
+                    "overlap ratio", "static axial force [N]", "mesh period [rad]"],
                    caption=f"Total ratio {g.get('total_ratio', float('nan')):.6g}, load "
                    f"{g.get('load_torque_N_m')} N m.")
     st = summary.get("stiffness")

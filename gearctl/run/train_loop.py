@@ -139,7 +139,7 @@ class TrainEnds:
         ratio = 1.0 / speeds[train.load]
         last = [m for m in train.meshes if m.driven == train.load]
         last_m = last[-1] if last else train.meshes[-1]
-        rb2 = float(last_m.pair.gear.base_radius)
+        rb2 = float(last_m.section.gear.base_radius)
         z_eff = max(m.pair.pinion.teeth * abs(speeds[m.driver]) for m in train.meshes)
         first = train.meshes[0].pair.pinion
         return cls(_End(math.ceil(z_eff - 1e-9), rb2 / ratio, train.body(train.motor).inertia,
@@ -478,8 +478,8 @@ def _te_per_stage(train: Drivetrain, x: np.ndarray, t: np.ndarray, t0: float) ->
     out = {}
     for m in train.meshes:
         a, b = names.index(m.driver), names.index(m.driven)
-        rb = float(m.pair.gear.base_radius)
-        te = -(float(m.pair.pinion.base_radius) * x[a] - rb * x[b]) / rb
+        rb = float(m.section.gear.base_radius)
+        te = -(float(m.section.pinion.base_radius) * x[a] - rb * x[b]) / rb
         seg = te[w] if w.sum() >= 2 else te
         out[m.name] = {"te_steady_mean_rad": float(seg.mean()),
                        "te_steady_p2p_rad": float(seg.max() - seg.min()),

@@ -178,7 +178,8 @@ def _example_dict():
      ["stage 'stage2'", "mismatched modules"]),
     (lambda d: d["train"]["stages"][0].update(ratio=2.0), ["stage 'stage1'", "ratio"]),
     (lambda d: d["train"].update(total_ratio=8.0), ["7.875", "total_ratio", "stage1 2.5"]),
-    (lambda d: d["train"]["stages"][0].update(helix_angle="15deg"), ["stage 'stage1'", "helical"]),
+    (lambda d: d["train"]["stages"][0].update(helix_angle="15deg"),  # helical: a is m_n z / 2cos(b)
+     ["stage 'stage1'", "beta 15 deg", "108.704 mm"]),
     (lambda d: d["train"]["stages"][0].update(modul="3mm"), ["stage 'stage1'", "unknown key"]),
 ])
 def test_bad_trains_name_the_stage(mutate, words):

@@ -181,7 +181,7 @@ def test_quick_run_of_one_law_writes_the_report_answer_first(tmp_path):
     (('face_width = "30mm"', 'face_width = "30mm"\nhelix_angle = ["15deg", "-12deg"]'),
      ["stage 'stage2'", "mismatched helix angles"]),
     (('face_width = "30mm"', 'face_width = "30mm"\nhelix_angle = ["15deg", "-15deg"]'),
-     ["stage 'stage2'", "not supported in trains yet"]),
+     ["stage 'stage2'", "center_distance 166 mm", "beta 15 deg"]),  # a helical stage's a
 ])
 @pytest.mark.parametrize("command", [["run", "{f}", "--out", "{o}"],
                                      ["simulate", "--train", "{f}", "--t-end", "1ms"]])
