@@ -33,8 +33,8 @@ def _law_rows(cells: list[dict[str, Any]], with_conditions: bool) -> tuple[list[
     rows, classes = [], []
     for c in cells:
         tracks = bool(c.get("tracks"))
-        head = ([c.get("damping_ratio"), c.get("stiffness_scale")] if with_conditions
-                else [c.get("case")])
+        head = ([c.get("plant_model", "file"), c.get("damping_ratio"), c.get("stiffness_scale")]
+                if with_conditions else [c.get("case")])
         status = str(c.get("status"))
         if c.get("retried_rtol"):  # diverged at the verdict's tolerance, run again tighter
             status += f" (rtol {c['retried_rtol']:g}; diverged at the first)"
@@ -75,7 +75,10 @@ def write_train_report(summary: dict[str, Any], path: str | Path) -> Path:
              f"<p>Assumptions: mesh damping ratio {a.get('damping_ratios')} (plant and controller; "
              f"measured gear meshes lie in 0.02-0.2), controller stiffness = scale x the plant's "
              f"{a.get('stiffness_scales')}, plant stiffness per mesh: "
-             f"{', '.join(a.get('stiffness_models', []))} (exact piecewise curve; the controller "
+             f"{', '.join(a.get('stiffness_models', []))} in the load cases"
+             + (f", every stage under each of {', '.join(a['verdict_plant_models'])} in the verdict"
+                if a.get("verdict_plant_models") and a["verdict_plant_models"] != ["file"] else "")
+             + f" (exact piecewise curve; the controller "
              f"knows a 10-harmonic Fourier series of it, the input-shaft law the exact curve), the "
              f"controller assumes the nominal load; {_html.escape(str(a.get('horizon', '')))}. "
              f"Ripple: the output-shaft speed error through the 100 Hz high-pass, full rate, "
@@ -87,12 +90,19 @@ def write_train_report(summary: dict[str, Any], path: str | Path) -> Path:
     v = summary.get("verdict")
     if v:
         page.heading("Verdict matrix (case 1)", 2)
-        winners = {(w["damping_ratio"], w["stiffness_scale"]): w["law"] for w in v.get("winners", [])}
+        winners = {(w.get("plant_model", "file"), w["damping_ratio"], w["stiffness_scale"]): w["law"]
+                   for w in v.get("winners", [])}
         rows, classes = _law_rows(v.get("cells", []), True)
         for i, c in enumerate(v.get("cells", [])):
-            if winners.get((c.get("damping_ratio"), c.get("stiffness_scale"))) == c.get("law"):
+            cond = (c.get("plant_model", "file"), c.get("damping_ratio"), c.get("stiffness_scale"))
+            if winners.get(cond) == c.get("law"):
                 classes[i] = "best"
-        page.table(rows, ["damping ratio", "stiffness scale", *_LAW_HEADER],
+        na = v.get("not_applicable") or {}
+        if na:
+            page.raw("<p class='caveat'>Plant models not applicable to every stage: "
+                     + "; ".join(_html.escape(f"{m}: {why}") for m, why in sorted(na.items()))
+                     + "</p>")
+        page.table(rows, ["plant model", "damping ratio", "stiffness scale", *_LAW_HEADER],
                    caption="Green: the smoothest law that tracks in its condition; orange: does not "
                    "track (|output tracking mean| > 0.05 rad or |speed error mean| > 0.1 rad/s)"
                    + (f" or asks a peak motor torque above the motor's {v['torque_limit_N_m']:g} N m "
@@ -101,11 +111,13 @@ def write_train_report(summary: dict[str, Any], path: str | Path) -> Path:
     sc = summary.get("step_check")
     if sc:
         page.heading("Integrator check", 2)
-        page.table([[r["law"], r["rtol"], r["ripple_p2p_rad_per_s"], r["rtol_tight"],
+        page.table([[r["law"], r.get("plant_model", "file"), r["rtol"], r["ripple_p2p_rad_per_s"],
+                     r["rtol_tight"],
                      r["ripple_p2p_tight_rad_per_s"], r["relative_change"],
                      _num(r.get("peak_input_torque_N_m")), _num(r.get("peak_input_torque_tight_N_m"))]
                     for r in sc],
-                   ["law", "rtol", "ripple [rad/s]", "rtol (tight)", "ripple, tight [rad/s]",
+                   ["law", "plant model", "rtol", "ripple [rad/s]", "rtol (tight)",
+                    "ripple, tight [rad/s]",
                     "relative change", "peak motor torque [N m]", "peak, tight [N m]"],
                    caption="The two smoothest laws of the nominal condition (zeta 0.07, scale 1) "
                    "again at a tolerance ten times tighter.")

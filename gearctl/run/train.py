@@ -16,9 +16,11 @@ read from a ``[train]`` TOML file. Stages:
     for every law, the controller at the nominal load, mesh damping ratio the train's,
     controller stiffness scale 1, on the verdict's compressed horizon.
 ``verdict``
-    Case 1 for every law over mesh damping ratio :data:`DAMPING_RATIOS` x controller stiffness
-    scale :data:`STIFFNESS_SCALES` (the pair's matrix, :mod:`gearctl.run.verdict`, without the
-    plant-model axis: each mesh's model is the file's), ranking in every condition only the
+    Case 1 for every law over plant stiffness model x mesh damping ratio :data:`DAMPING_RATIOS`
+    x controller stiffness scale :data:`STIFFNESS_SCALES` (the pair's matrix,
+    :mod:`gearctl.run.verdict`: every registered stiffness model that applies to every stage,
+    :func:`plant_models`, each stage's curve computed under it; ``--quick``: the file's models
+    only), ranking in every condition only the
     laws that track (:func:`gearctl.run.results.tracks`) and, when the train file gives the
     motor's ``torque_limit``, ask no larger peak motor torque over the whole run
     (:func:`flag_torque_limit`; the pair's ``[drive] torque_limit`` rule). Horizon as the pair's verdict: the
@@ -72,6 +74,10 @@ QUICK_SETTLING_S, QUICK_STEADY_S = 0.25, 0.25
 VERDICT_RTOL = 1e-5
 _CACHE_NAMESPACE = "run-train"
 _TRAINS: dict[str, Drivetrain] = {}
+#: Warnings (a fit used outside its domain, ...) of a plant model's stage curves, per model.
+_CAVEATS: dict[str, list[str]] = {}
+#: A verdict condition: (plant stiffness model, mesh damping ratio, controller stiffness scale).
+Condition = tuple[str, float, float]
 
 
 def default_workers() -> int:
@@ -101,12 +107,78 @@ def is_train_file(path: str | Path | None) -> bool:
         return False
 
 
-def _train(source: str) -> Drivetrain:
+def _train(source: str, plant_model: str | None = None) -> Drivetrain:
+    """The train of ``source``; with ``plant_model``, every stage's stiffness replaced by that
+    model's curve of the stage (ModelNotApplicable propagates, naming the stage)."""
     from gearctl.models.train_config import load_train
 
     if source not in _TRAINS:
         _TRAINS[source] = load_train(source)
-    return _TRAINS[source]
+    train = _TRAINS[source]
+    if plant_model is None:
+        return train
+    key = f"{source}\0{plant_model}"
+    if key not in _TRAINS:
+        import dataclasses
+        import warnings
+
+        from gearctl.errors import ModelNotApplicable
+        from gearctl.stiffness import mesh_stiffness
+
+        meshes = []
+        for m in train.meshes:
+            if getattr(m.stiffness, "model", None) == plant_model:
+                meshes.append(m)
+                continue
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")  # a fit's domain warning: a caveat, below
+                    kw = {"quiet": True} if plant_model == "fe" else {}
+                    k = mesh_stiffness(m.pair, model=plant_model, **kw)
+            except ModelNotApplicable as exc:
+                raise ModelNotApplicable(f"stage {m.name!r}: {exc}") from None
+            for w in caught:
+                text = f"stage {m.name!r}: {w.message}"
+                if text not in _CAVEATS.setdefault(plant_model, []):
+                    _CAVEATS[plant_model].append(text)
+            meshes.append(dataclasses.replace(m, stiffness=k))
+        _TRAINS[key] = dataclasses.replace(train, meshes=tuple(meshes))
+    return _TRAINS[key]
+
+
+def plant_models(source: str) -> tuple[list[str], dict[str, str]]:
+    """The verdict's plant-model axis for the train of ``source``: every registered stiffness
+    model (the pair verdict's :data:`gearctl.run.verdict.PLANT_MODELS`) that applies to every
+    stage, and model -> reason for those that do not (:class:`ModelNotApplicable`). Computes
+    (and caches on disk) the curves, FE included, so that workers find them. A model that
+    applies with a warning (a fit extrapolated) is on the axis; :func:`model_caveats` says so."""
+    from gearctl.errors import ModelNotApplicable
+    from gearctl.run.verdict import PLANT_MODELS
+
+    ok, not_applicable = [], {}
+    for model in PLANT_MODELS:
+        try:
+            _train(source, model)
+            ok.append(model)
+        except ModelNotApplicable as exc:
+            not_applicable[model] = str(exc)
+    return ok, not_applicable
+
+
+def model_caveats(models: Any) -> dict[str, list[str]]:
+    """model -> the warnings its stage curves raised (:func:`_train`), for ``models``."""
+    return {m: list(_CAVEATS[m]) for m in models if m and _CAVEATS.get(m)}
+
+
+def _caveat_note(caveats: dict[str, list[str]]) -> str:
+    if not caveats:
+        return ""
+    return " Caveat: " + "; ".join(f"{m} -- {', '.join(t.splitlines()[0][:200] for t in ts)}"
+                                   for m, ts in sorted(caveats.items())) + "."
+
+
+def _model_of(cell: dict[str, Any]) -> str:
+    return str(cell.get("plant_model") or "file")
 
 
 #: Scenario fields of a cell -> their summary.json keys (units in the keys).
@@ -127,10 +199,12 @@ def cell_outcome(task: dict[str, Any]) -> dict[str, Any]:
     """
     from gearctl.run.train_loop import TrainScenario, simulate_train_case
 
-    fields = {k: v for k, v in task.items() if k not in ("source", "cache")}
+    fields = {k: v for k, v in task.items() if k not in ("source", "cache", "plant_model")}
     out: dict[str, Any] = {**fields, "status": "ok", "diagnosis": "", "metrics": {}, "tracks": False,
                            "from_cache": False}
-    sc = TrainScenario(_train(task["source"]), **fields)
+    if task.get("plant_model"):
+        out["plant_model"] = task["plant_model"]
+    sc = TrainScenario(_train(task["source"], task.get("plant_model")), **fields)
     cache = None
     if task.get("cache", True):
         from gearctl._cache import ResultCache
@@ -141,6 +215,8 @@ def cell_outcome(task: dict[str, Any]) -> dict[str, Any]:
             # the entry may have been stored by another task of the same run (a case-1 cell with
             # the train's own damping ratio is the verdict's nominal cell): this task's fields
             meta = {**hit[1], **fields, "from_cache": True}
+            if task.get("plant_model"):
+                meta["plant_model"] = task["plant_model"]
             return _with_units(meta)
     t0 = time.perf_counter()
     try:
@@ -177,13 +253,21 @@ def _run_cells(tasks: list[dict[str, Any]], workers: int, desc: str
                                      "metrics": {}, "tracks": False})
             done[i] = value
             m = value.get("metrics", {})
-            say(f"  {desc}: {value.get('law')}, case {value.get('case')}, zeta "
+            say(f"  {desc}: {value.get('law')}, case {value.get('case')}"
+                + (f", {value['plant_model']}" if value.get("plant_model") else "") + ", zeta "
                 f"{value.get('damping_ratio')}, scale {value.get('stiffness_scale')}: "
                 f"{value['status']}" + (f", ripple {m.get('gear_speed_ripple_p2p_rad_per_s', math.nan):.4g}"
                                         f" rad/s, tracks {value.get('tracks')}" if m else ""))
     except KeyboardInterrupt:
         return done, True
     return done, False
+
+
+def _not_applicable_note(not_applicable: dict[str, str]) -> str:
+    if not not_applicable:
+        return ""
+    return " Not applicable: " + "; ".join(f"{m} ({why.splitlines()[0][:160]})"
+                                           for m, why in sorted(not_applicable.items())) + "."
 
 
 def _tenth(rtol: float) -> float:
@@ -239,14 +323,21 @@ def flag_torque_limit(cells: list[dict[str, Any]], limit: float | None) -> int:
     return n
 
 
-def train_winners(cells: list[dict[str, Any]]) -> dict[tuple[float, float], str | None]:
-    """(damping ratio, scale) -> the law with the smallest output-shaft ripple among those that
-    track and stay within the motor's torque limit (``exceeds_torque_limit`` not set; None: no
-    such law); conditions with no finished cell are left out."""
-    groups: dict[tuple[float, float], list[dict[str, Any]]] = {}
+def _cond(c: dict[str, Any]) -> Condition:
+    return (_model_of(c), c["damping_ratio"], c["stiffness_scale"])
+
+
+def train_winners(cells: list[dict[str, Any]]) -> dict[Condition, str | None]:
+    """(plant model, damping ratio, scale) -> the law with the smallest output-shaft ripple among
+    those that track and stay within the motor's torque limit (``exceeds_torque_limit`` not set;
+    None: no such law); conditions with no finished cell, or only ``not applicable`` cells, are
+    left out. A cell without ``plant_model`` is the file's own model ("file")."""
+    groups: dict[Condition, list[dict[str, Any]]] = {}
     for c in cells:
-        groups.setdefault((c["damping_ratio"], c["stiffness_scale"]), []).append(c)
-    out: dict[tuple[float, float], str | None] = {}
+        if c.get("status") == "not applicable":
+            continue
+        groups.setdefault(_cond(c), []).append(c)
+    out: dict[Condition, str | None] = {}
     for cond, cs in groups.items():
         ranked = sorted((c for c in cs if c.get("status") == "ok" and c.get("tracks")
                          and not c.get("exceeds_torque_limit")
@@ -255,17 +346,22 @@ def train_winners(cells: list[dict[str, Any]]) -> dict[tuple[float, float], str 
     return out
 
 
-def train_headline(winners: dict[tuple[float, float], str | None], zetas: Any, scales: Any,
-                   horizon: str, quick: bool = False, torque_limit: float | None = None) -> str:
+def train_headline(winners: dict[Condition, str | None], zetas: Any, scales: Any,
+                   horizon: str, quick: bool = False, torque_limit: float | None = None,
+                   models: Any = None) -> str:
     """The answer sentence: which law makes the output shaft smoothest, in how many conditions
-    (among the laws that track and, with ``torque_limit`` [N*m], stay within it)."""
+    (among the laws that track and, with ``torque_limit`` [N*m], stay within it). ``models``:
+    the plant stiffness models of the matrix (named in the conditions; default: those of
+    ``winners``)."""
     track = ("the laws that track" if torque_limit is None else
              f"the laws that track within the motor's {torque_limit:g} N·m")
+    models = list(models) if models is not None else sorted({k[0] for k in winners})
     counts: dict[str, int] = {}
     for w in winners.values():
         counts[w or "none"] = counts.get(w or "none", 0) + 1
     n = sum(counts.values())
-    cond = (f"case 1, mesh damping ratio {', '.join(f'{z:g}' for z in zetas)}, controller "
+    plant = (f"plant stiffness {', '.join(models)}, " if models and models != ["file"] else "")
+    cond = (f"case 1, {plant}mesh damping ratio {', '.join(f'{z:g}' for z in zetas)}, controller "
             f"stiffness scale {', '.join(f'{s:g}' for s in scales)}; {horizon}")
     prefix = "Quick mode (a layout check, not a result): " if quick else ""
     if n == 0:
@@ -279,23 +375,28 @@ def train_headline(winners: dict[tuple[float, float], str | None], zetas: Any, s
     if not laws:
         return (f"{prefix}No law tracks{'' if torque_limit is None else ' within the torque limit'} "
                 f"in any of the {n} conditions ({cond}).")
-    where = {k: ", ".join(f"{z:g}/{s:g}" for (z, s), w in sorted(winners.items()) if w == k)
-             for k in laws}
-    split = ", ".join(f"the {k} law in {counts[k]} (zeta/scale {where[k]})" for k in laws)
+    several = len({k[0] for k in winners}) > 1
+
+    def name(k: Condition) -> str:
+        return (f"{k[0]}/" if several else "") + f"{k[1]:g}/{k[2]:g}"
+
+    where = {w: ", ".join(name(k) for k, v in sorted(winners.items()) if v == w) for w in laws}
+    label = "model/zeta/scale" if several else "zeta/scale"
+    split = ", ".join(f"the {k} law in {counts[k]} ({label} {where[k]})" for k in laws)
     tail = (f"; in {none} no law tracks" + ("" if torque_limit is None else " within the limit")
             if none else "")
     return (f"{prefix}No single law is smoothest: among {track}, the smoothest in the "
             f"{n} conditions is {split}{tail} ({cond}).")
 
 
-def torque_note(cells: list[dict[str, Any]], winners: dict[tuple[float, float], str | None]) -> str:
+def torque_note(cells: list[dict[str, Any]], winners: dict[Condition, str | None]) -> str:
     """The input torque the winning laws ask over the whole run, beside the baseline's in the same
     conditions: a smoother output shaft bought with a torque no drive delivers has not won (the
     verdict itself ranks by ripple among the laws that track; this sentence puts the price beside
     it). Empty when no cell carries the torque metrics."""
     def worst(law: str, key: str, conds: set) -> float:
         vals = [float(c.get("metrics", {}).get(key, math.nan)) for c in cells
-                if c.get("law") == law and (c["damping_ratio"], c["stiffness_scale"]) in conds
+                if c.get("law") == law and _cond(c) in conds
                 and c.get("status") == "ok"]
         vals = [v for v in vals if math.isfinite(v)]
         return max(vals) if vals else math.nan
@@ -317,9 +418,30 @@ def torque_note(cells: list[dict[str, Any]], winners: dict[tuple[float, float], 
             + ".")
 
 
+def torque_limit_range(cells: list[dict[str, Any]]) -> tuple[float, float]:
+    """The motor torque limits [N*m] under which the verdict of ``cells`` (flagged by
+    :func:`flag_torque_limit`) stays what it is: from the largest peak |u| a winning cell asks
+    (a lower limit would flag a winner) to the smallest peak of a flagged cell that tracks and
+    is smoother than its condition's winner (a limit at or above it would let that law win;
+    inf when no such cell). NaN, NaN when no condition has a winner."""
+    winners = train_winners(cells)
+    lo, hi = math.nan, math.inf
+    for cond, w in winners.items():
+        if w is None:
+            continue
+        here = [c for c in cells if c.get("status") == "ok" and _cond(c) == cond]
+        best = next(c for c in here if c.get("law") == w)
+        lo = abs(_peak(best)) if not math.isfinite(lo) else max(lo, abs(_peak(best)))
+        for c in here:
+            if c.get("exceeds_torque_limit") and c.get("tracks") and _ripple(c) < _ripple(best):
+                hi = min(hi, abs(_peak(c)))
+    return lo, hi
+
+
 def torque_limit_note(cells: list[dict[str, Any]], limit: float | None) -> str:
     """One sentence on the laws the motor's torque limit removed from the ranking ('' if none
-    or no limit): which law, in how many conditions, and the smallest peak it asked for."""
+    or no limit): which law, in how many conditions, the smallest peak it asked for, and the
+    range of limits over which the answer holds (:func:`torque_limit_range`)."""
     if limit is None:
         return ""
     laws: dict[str, list[float]] = {}
@@ -331,8 +453,16 @@ def torque_limit_note(cells: list[dict[str, Any]], limit: float | None) -> str:
         return f"Every law stays within the motor's torque limit of {limit:g} N·m."
     parts = [f"{law} in {len(p)} (peak {min(map(abs, p)):.3g} N·m or more)"
              for law, p in sorted(laws.items())]
+    lo, hi = torque_limit_range(cells)
+    holds = ""
+    if math.isfinite(lo):
+        holds = (f" The answer holds for a torque limit from {lo:.3g} N·m up to {hi:.3g} N·m "
+                 f"(at {hi:.3g} N·m a law the limit removed would win a condition)"
+                 if math.isfinite(hi) else f" The answer holds for any torque limit above "
+                 f"{lo:.3g} N·m")
+        holds += "."
     return (f"Not ranked, since they ask more than the motor's torque limit of {limit:g} N·m over "
-            f"the whole run: " + ", ".join(parts) + ".")
+            f"the whole run: " + ", ".join(parts) + "." + holds)
 
 
 def _geometry(train: Drivetrain) -> dict[str, Any]:
@@ -435,19 +565,31 @@ def run_train_pipeline(source: str | Path, out: str | Path, *, quick: bool = Fal
             raise KeyboardInterrupt
         zetas = (zeta0,) if quick else DAMPING_RATIOS
         scales = (1.0,) if quick else STIFFNESS_SCALES
-        v_tasks = [{**base, "law": law, "case": 1, "damping_ratio": z, "stiffness_scale": s}
-                   for z in zetas for s in scales for law in laws]
+        if quick:
+            models, not_applicable = [None], {}
+        else:
+            say(f"train {train.name!r}: the stiffness of every stage under every plant model")
+            models, not_applicable = plant_models(source)
+        v_tasks = [{**base, "law": law, "case": 1, "damping_ratio": z, "stiffness_scale": s,
+                    **({"plant_model": m} if m else {})}
+                   for m in models for z in zetas for s in scales for law in laws]
         done, interrupted = _run_cells(v_tasks, workers, "train verdict")
         interrupted = interrupted or _retry_diverged(v_tasks, done, workers, "train verdict")
         cells = [done[i] for i in sorted(done)]
         flag_torque_limit(cells, train.torque_limit)
         winners = train_winners(cells)
+        names = [m or "file" for m in models]
+        summary["assumptions"]["verdict_plant_models"] = names
+        caveats = model_caveats(models)
         summary["verdict"] = {
             "cells": cells, "damping_ratios": list(zetas), "stiffness_scales": list(scales),
+            "plant_models": names, "not_applicable": not_applicable, "model_caveats": caveats,
             "torque_limit_N_m": train.torque_limit,
-            "winners": [{"damping_ratio": z, "stiffness_scale": s, "law": w}
-                        for (z, s), w in sorted(winners.items())],
-            "headline": train_headline(winners, zetas, scales, horizon, quick, train.torque_limit),
+            "winners": [{"plant_model": m, "damping_ratio": z, "stiffness_scale": s, "law": w}
+                        for (m, z, s), w in sorted(winners.items())],
+            "headline": train_headline(winners, zetas, scales, horizon, quick, train.torque_limit,
+                                       names) + _not_applicable_note(not_applicable)
+                        + _caveat_note(caveats),
             "torque_limit_note": torque_limit_note(cells, train.torque_limit),
             "torque_note": torque_note(cells, winners)}
         summary["headline"] = " ".join(t for t in (summary["verdict"]["headline"],
@@ -468,18 +610,26 @@ def run_train_pipeline(source: str | Path, out: str | Path, *, quick: bool = Fal
 def _step_check(cells: list[dict[str, Any]], base: dict[str, Any], workers: int
                 ) -> list[dict[str, Any]]:
     """The two smoothest tracking laws of the nominal condition again at a tenth of the tolerance."""
+    file_models = {getattr(m.stiffness, "model", None) for m in _train(base["source"]).meshes}
+    own = next(iter(file_models)) if len(file_models) == 1 else None  # the file's model's cells
+
+    def nominal_model(c: dict[str, Any]) -> bool:
+        return c.get("plant_model") in (None, own)
+
     nominal = [c for c in cells if c["damping_ratio"] == 0.07 and c["stiffness_scale"] == 1.0
-               and c.get("status") == "ok" and c.get("tracks")]
+               and nominal_model(c) and c.get("status") == "ok" and c.get("tracks")]
     ranked = sorted(nominal, key=_ripple)[:2]
     tasks = [{**base, "law": c["law"], "case": 1, "damping_ratio": 0.07, "stiffness_scale": 1.0,
-              "rtol": _tenth(base["rtol"])} for c in ranked]
+              "rtol": _tenth(base["rtol"]),
+              **({"plant_model": c["plant_model"]} if c.get("plant_model") else {})}
+             for c in ranked]
     done, interrupted = _run_cells(tasks, workers, "train step check")
     rows = []
     for i, c in enumerate(ranked):
         if i not in done:
             continue
         r_half = _ripple(done[i])
-        rows.append({"law": c["law"], "rtol": base["rtol"],
+        rows.append({"law": c["law"], "plant_model": c.get("plant_model", "file"), "rtol": base["rtol"],
                      "ripple_p2p_rad_per_s": _ripple(c), "rtol_tight": _tenth(base["rtol"]),
                      "ripple_p2p_tight_rad_per_s": r_half,
                      "relative_change": (r_half - _ripple(c)) / _ripple(c),

@@ -31,13 +31,99 @@ def test_winners_rank_only_laws_that_track():
              _cell("baseline", math.nan, status="diverged", zeta=0.12),
              _cell("output-shaft", 0.3, tracks=False, zeta=0.12)]
     w = tr.train_winners(cells)
-    assert w == {(0.07, 1.0): "baseline", (0.03, 1.0): "output-shaft", (0.12, 1.0): None}
+    assert w == {("file", 0.07, 1.0): "baseline", ("file", 0.03, 1.0): "output-shaft",
+                 ("file", 0.12, 1.0): None}
     text = tr.train_headline(w, (0.03, 0.07, 0.12), (1.0,), "h")
     assert "No single law is smoothest" in text and "in 1 no law tracks" in text
     assert "the baseline law in 1 (zeta/scale 0.07/1)" in text
     assert "the output-shaft law in 1 (zeta/scale 0.03/1)" in text
-    one = tr.train_headline({(0.07, 1.0): "baseline"}, (0.07,), (1.0,), "h")
+    one = tr.train_headline({("file", 0.07, 1.0): "baseline"}, (0.07,), (1.0,), "h")
     assert one.startswith("The baseline law makes the output shaft smoothest") and "all 1" in one
+
+
+def test_the_torque_limits_over_which_the_answer_holds():
+    def cell(law, ripple, peak, scale=1.0, tracks=True):
+        c = _cell(law, ripple, scale=scale, tracks=tracks)
+        c["metrics"]["peak_input_torque_N_m"] = peak
+        return c
+
+    cells = [cell("baseline", 0.07, 16.7), cell("output-shaft", 0.01, 1e4),
+             cell("intermediate", 0.05, -63.2), cell("input-shaft", 0.2, 40.0),
+             cell("baseline", 0.07, 15.0, 0.9), cell("output-shaft", 0.01, 80.0, 0.9, tracks=False)]
+    tr.flag_torque_limit(cells, 50.0)
+    # 16.7: the largest peak of a winner; 63.2: the smallest peak of a law the limit removed that
+    # tracks and is smoother than the winner (one that does not track or is rougher never counts)
+    assert tr.torque_limit_range(cells) == (16.7, 63.2)
+    note = tr.torque_limit_note(cells, 50.0)
+    assert "holds for a torque limit from 16.7 N·m up to 63.2 N·m" in note
+    # the range is what it says: just inside it the answer is the same, at its top it changes
+    for limit, winner in ((16.7, "baseline"), (63.19, "baseline"), (63.2, "intermediate")):
+        tr.flag_torque_limit(cells, limit)
+        assert tr.train_winners(cells)[("file", 0.07, 1.0)] == winner, limit
+    tr.flag_torque_limit(cells[:1] + cells[3:4], 50.0)
+    assert tr.torque_limit_range(cells[:1] + cells[3:4]) == (16.7, math.inf)
+
+
+def test_a_fit_outside_its_domain_is_a_caveat_of_the_answer(monkeypatch):
+    import warnings
+
+    import gearctl.stiffness as st
+
+    real = st.mesh_stiffness
+
+    def fake(pair, model="energy", **kw):
+        if model == "energy":
+            warnings.warn("fit extrapolated: theta_f = 0.15 rad outside [0.01, 0.12] rad", stacklevel=2)
+        return real(pair, model="iso6336")
+
+    monkeypatch.setattr(st, "mesh_stiffness", fake)
+    monkeypatch.setattr(tr, "_TRAINS", {})
+    monkeypatch.setattr(tr, "_CAVEATS", {})
+    tr._train("two_stage", "energy")
+    caveats = tr.model_caveats(["energy", "iso6336", None])
+    assert list(caveats) == ["energy"] and len(caveats["energy"]) == 2  # one per stage
+    assert caveats["energy"][0].startswith("stage 'stage1': fit extrapolated")
+    note = tr._caveat_note(caveats)
+    assert note.startswith(" Caveat: energy -- stage 'stage1': fit extrapolated")
+
+
+def test_the_plant_model_is_an_axis_of_the_verdict():
+    def cell(law, ripple, model, status="ok"):
+        return {**_cell(law, ripple, status=status), "plant_model": model}
+
+    cells = [cell("baseline", 0.07, "energy"), cell("output-shaft", 0.01, "energy"),
+             cell("baseline", 0.07, "fe"), cell("output-shaft", 0.2, "fe"),
+             cell("baseline", math.nan, "iso6336", status="not applicable")]
+    w = tr.train_winners(cells)
+    assert w == {("energy", 0.07, 1.0): "output-shaft", ("fe", 0.07, 1.0): "baseline"}
+    text = tr.train_headline(w, (0.07,), (1.0,), "h", models=["energy", "fe"])
+    assert "No single law is smoothest" in text and "plant stiffness energy, fe" in text
+    assert "the output-shaft law in 1 (model/zeta/scale energy/0.07/1)" in text
+    assert "the baseline law in 1 (model/zeta/scale fe/0.07/1)" in text
+    assert tr._not_applicable_note({"energy-foundation": "stage 's1': no support\nmore"}) == (
+        " Not applicable: energy-foundation (stage 's1': no support).")
+
+
+def test_plant_models_build_every_stage_under_every_model(monkeypatch):
+    import gearctl.stiffness as st
+    from gearctl.errors import ModelNotApplicable
+
+    real = st.mesh_stiffness
+
+    def fake(pair, model="energy", **kw):
+        if model == "fe":  # not solved here: the axis logic is under test
+            raise ModelNotApplicable("fe: not in this test")
+        return real(pair, model=model)
+
+    monkeypatch.setattr(st, "mesh_stiffness", fake)
+    monkeypatch.setattr(tr, "_TRAINS", {})
+    ok, na = tr.plant_models("two_stage")
+    assert "energy" in ok and "iso6336" in ok and "fe" not in ok
+    assert na["fe"].startswith("stage 'stage1': fe: not in this test")
+    energy = tr._train("two_stage", "energy")
+    assert [m.stiffness.model for m in energy.meshes] == ["energy", "energy"]
+    assert tr._train("two_stage") is not energy  # the file's own train is kept apart
+    assert [m.stiffness.model for m in tr._train("two_stage").meshes] == ["iso6336", "iso6336"]
 
 
 def test_torque_note_puts_the_winners_torque_beside_the_baselines():
@@ -49,12 +135,12 @@ def test_torque_note_puts_the_winners_torque_beside_the_baselines():
     cells = [cell("baseline", 0.07, 13.5, 20.0, 1.0), cell("output-shaft", 0.01, 805.0, 1e5, 1.0),
              cell("baseline", 0.07, 13.4, 19.0, 0.9), cell("output-shaft", 0.2, 900.0, 2e5, 0.9)]
     w = tr.train_winners(cells)
-    assert w == {(0.07, 1.0): "output-shaft", (0.07, 0.9): "baseline"}
+    assert w == {("file", 0.07, 1.0): "output-shaft", ("file", 0.07, 0.9): "baseline"}
     note = tr.torque_note(cells, w)
     # the output-shaft law's torque is taken only where it wins (scale 1), beside the baseline's there
     assert "output-shaft up to 805 N·m RMS (peak 1e+05 N·m) where the baseline asks 13.5 N·m RMS" in note
     assert "baseline up to 13.4 N·m RMS" in note and "900" not in note
-    assert tr.torque_note([_cell("baseline", 0.07)], {(0.07, 1.0): "baseline"}) == ""
+    assert tr.torque_note([_cell("baseline", 0.07)], {("file", 0.07, 1.0): "baseline"}) == ""
 
 
 def test_a_law_above_the_motors_torque_limit_is_not_ranked():
@@ -68,11 +154,11 @@ def test_a_law_above_the_motors_torque_limit_is_not_ranked():
              cell("baseline", 0.07, 30.0, 0.9), cell("output-shaft", 0.05, 49.9, 0.9),
              cell("intermediate", math.nan, 1e9, 0.9, status="diverged")]
     assert tr.flag_torque_limit(cells, None) == 0  # no limit: nothing flagged, smoothest wins
-    assert tr.train_winners(cells)[(0.07, 1.0)] == "output-shaft"
+    assert tr.train_winners(cells)[("file", 0.07, 1.0)] == "output-shaft"
     assert tr.flag_torque_limit(cells, 50.0) == 1  # |peak| counts; a diverged cell is not flagged
     assert [c["exceeds_torque_limit"] for c in cells] == [False, True, False, False, False]
     w = tr.train_winners(cells)
-    assert w == {(0.07, 1.0): "baseline", (0.07, 0.9): "output-shaft"}
+    assert w == {("file", 0.07, 1.0): "baseline", ("file", 0.07, 0.9): "output-shaft"}
     text = tr.train_headline(w, (0.07,), (0.9, 1.0), "h", torque_limit=50.0)
     assert "among the laws that track within the motor's 50 N·m" in text
     note = tr.torque_limit_note(cells, 50.0)
@@ -125,8 +211,8 @@ def test_a_cell_that_diverges_is_run_again_at_a_tighter_tolerance(tmp_path, monk
     assert c["first_attempt"]["status"] == "diverged"
     (d,) = [c for c in s["verdict"]["cells"] if c["law"] == "intermediate"]
     assert d["status"] == "diverged" and d["retried_rtol"] == pytest.approx(tr.VERDICT_RTOL / 10)
-    assert s["verdict"]["winners"] == [{"damping_ratio": 0.07, "stiffness_scale": 1.0,
-                                        "law": "output-shaft"}]
+    assert s["verdict"]["winners"] == [{"plant_model": "file", "damping_ratio": 0.07,
+                                        "stiffness_scale": 1.0, "law": "output-shaft"}]
     assert ("baseline", pytest.approx(tr.VERDICT_RTOL / 10)) not in calls  # only diverged cells
     assert "rtol 1e-06; diverged at the first" in (tmp_path / "o" / "report.html").read_text()
 
