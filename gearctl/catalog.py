@@ -116,8 +116,8 @@ def pair_with_overrides(base: GearPair, spec: Any, center_distance: float | None
     if helix is not None and helix != 0.0:
         if not helical:
             raise InputError(f"'helix_angle' = {math.degrees(helix):g} deg: helical gears are "
-                             f"supported by geometry and stiffness (gearctl geometry / gearctl "
-                             f"stiffness); this command takes spur pairs")
+                             f"supported by gearctl geometry, stiffness, derive, simulate and "
+                             f"stability (and in train files); this command takes spur pairs")
         p_fields = {**_spur_fields(base.pinion), **pin}
         g_fields = {**_spur_fields(base.gear), **gear}
         return HelicalPair(HelicalGear(helix_angle=helix, **p_fields),

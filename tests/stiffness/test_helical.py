@@ -199,6 +199,9 @@ def test_cli_helical_json_and_errors(capsys):
     assert geo["helix_angle_rad"] == pytest.approx(BETA)
     assert geo["pinion"]["hand"] == "right" and geo["gear"]["hand"] == "left"
     assert geo["overlap_ratio"] == pytest.approx(20e-3 * math.sin(BETA) / (math.pi * 4e-3))
+    assert main(["optimize", "gains", "--helix-angle", "15deg", "-q"]) == 2  # spur-only command
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "this command takes spur pairs" in err and "derive" in err
     for argv in (["derive", "--helix-angle", "50deg"], ["stiffness", "--slices", "8"],
                  ["geometry", "--helix-angle", "50deg"]):
         assert main(argv) == 2
