@@ -31,6 +31,7 @@ from collections.abc import Callable, Iterator, Sequence
 from multiprocessing.connection import wait as mp_wait
 from typing import Any
 
+from gearctl._interrupt import raise_if_pending
 from gearctl.errors import SolverError
 
 __all__ = ["WorkerDied", "caused_by_interrupt", "run_tasks"]
@@ -143,6 +144,7 @@ class _Worker:
 
 def _serial(fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[tuple[int, bool, Any]]:
     for i, task in enumerate(tasks):
+        raise_if_pending()  # a Ctrl-C a destructor swallowed (gearctl._interrupt)
         try:
             value = fn(task)
         except KeyboardInterrupt:  # Ctrl-C (errors.Interrupted too): it stops, never fails
@@ -190,6 +192,7 @@ def _parallel(fn: Callable[[Any], Any], tasks: Sequence[Any], workers: int,
             if done >= total:
                 break
             try:
+                raise_if_pending()  # a Ctrl-C a destructor swallowed (gearctl._interrupt)
                 ready = mp_wait([w.conn for w in pool] + [w.proc.sentinel for w in pool], timeout=1.0)
             except KeyboardInterrupt:
                 # keep what has already arrived, then stop

@@ -896,6 +896,11 @@ def run_sweep(base: RunConfig, axes: Sequence[Axis | RandomAxis | str], *,
         result.rows = [r for i in sorted(finished) for r in finished[i]]
         if out is not None:
             result.path = _write_table(out, others + result.rows, axis_keys)
+            # a Ctrl-C during the write may have landed in a destructor (pyarrow's
+            # ParquetWriter.__del__) and been dropped: stop here (gearctl._interrupt)
+            from gearctl._interrupt import raise_if_pending
+
+            raise_if_pending()
 
     def record_point(task: tuple, outcome: dict[str, Any]) -> None:
         i, key, overrides, cfg = task

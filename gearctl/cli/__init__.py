@@ -112,8 +112,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if empty:
         sys.stderr.write(f"error: '{empty}' must not be empty (an empty string is not 'not given')\n")
         return 2
+    from gearctl._interrupt import pending, sticky_sigint
+
     try:
-        status = args.handler(args)
+        with sticky_sigint():  # a Ctrl-C swallowed by a destructor is not lost (gearctl._interrupt)
+            status = args.handler(args)
+            if pending():
+                raise KeyboardInterrupt
     except KeyboardInterrupt:  # Ctrl-C, errors.Interrupted included
         sys.stderr.write("error: interrupted; only finished results were kept (never a truncated run)\n")
         return 130
