@@ -2,7 +2,7 @@
 
 Layers, lowest first (a module may import its own layer and the layers below, never above)::
 
-    base (errors, units, _validate, _io, _progress, _cache, _pool, defaults, registry)
+    base (errors, units, _validate, _io, _progress, _cache, _pool, _interrupt, defaults, registry)
     -> geometry (materials, geometry, outline, catalog)
     -> stiffness -> symbolic -> models
     -> design / sim / stability / drive / optimal
@@ -31,7 +31,8 @@ PACKAGE = ROOT / "gearctl"
 
 #: Layer of every top-level part of the package (rank: lower is more basic).
 LAYERS: dict[str, int] = {
-    **dict.fromkeys(("errors", "units", "_validate", "_io", "_progress", "_cache", "_pool", "defaults"), 0),
+    **dict.fromkeys(("errors", "units", "_validate", "_io", "_progress", "_cache", "_pool",
+                     "_interrupt", "defaults"), 0),
     # the registries import only gearctl.errors (their factories are "module:function" strings),
     # so every layer may read them -- stiffness.MODELS and sim.controllers.CONTROLLERS are views
     # of them (issue 14.1: one source per extension point); test_registry_is_a_base_module
