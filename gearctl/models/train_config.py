@@ -264,8 +264,11 @@ def train_from_dict(data: Mapping[str, Any], *, stiffness_cache: dict | None = N
 
 
 def _example_path(text: str) -> Path:
+    """``text`` as a file path, or the shipped example of that name: a bare name with no such
+    file (a directory of that name, e.g. an earlier ``--out two_stage``, is no train file and
+    does not hide the example)."""
     p = Path(text)
-    if p.exists() or p.suffix:
+    if p.is_file() or p.suffix:
         return p
     return Path(__file__).resolve().parents[1] / "examples" / f"{text}.toml"
 

@@ -326,3 +326,10 @@ def test_cell_metrics_do_not_depend_on_storage_rate_or_cache(tmp_path, monkeypat
                 "gear_tracking_error_steady_mean_rad", "peak_input_torque_N_m"):
         assert b["metrics"][key] == pytest.approx(a["metrics"][key], rel=1e-9), key
         assert c["metrics"][key] == a["metrics"][key], key
+
+
+def test_a_directory_named_like_a_shipped_example_does_not_hide_it(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "two_stage").mkdir()  # e.g. the output of an earlier 'gearctl run ... --out two_stage'
+    assert main(["train", "show", "two_stage", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["name"] == "two-stage"
