@@ -67,7 +67,7 @@ def _attempt_function(sl: Any, rhs: Any, n_ext: int, n_int: int) -> Any:
     """
     import casadi as ca
 
-    from gearctl.sim.integrate import _DP_A, _DP_B, _DP_C, _DP_E, DENSE_POINTS, _hermite
+    from gearctl.sim.integrate import DENSE_POINTS, _hermite, dopri_attempt, pi_step_factors
 
     n_c = sl.n_cont
     nz = n_c + n_int
@@ -103,31 +103,11 @@ def _attempt_function(sl: Any, rhs: Any, n_ext: int, n_int: int) -> Any:
         xd, ye, yi = rhs(tt, zz[:n_c], u)
         return ca.vertcat(xd, yi), ye
 
-    ks = [f0]
-    ye_end = None
-    for i in range(1, 7):
-        zi = z
-        for j, a in enumerate(_DP_A[i]):
-            if a != 0.0:
-                zi = zi + h * a * ks[j]
-        ki, ye = F(t + _DP_C[i] * h, zi)
-        ks.append(ki)
-        ye_end = ye
-    z5 = z
-    for b, k in zip(_DP_B, ks):
-        if b != 0.0:
-            z5 = z5 + h * b * k
-    err_vec = 0.0
-    for e, k in zip(_DP_E, ks):
-        if e != 0.0:
-            err_vec = err_vec + h * e * k[:n_c]
+    ks, ye_end, z5, err_vec = dopri_attempt(F, t, z, f0, h, n_c)
     scale = ca.DM(error_scales(sl))
     err = ca.sqrt(ca.sumsqr(err_vec / (rtol * scale)) / n_c)
     ok = ca.logic_or(err <= 1.0, done)
-    err_c = ca.fmax(err, 1e-10)
-    fac = 0.9 * err_c ** (-0.7 / 5) * ca.fmax(err_prev, 1e-4) ** (0.4 / 5)
-    fac = ca.fmin(5.0, ca.fmax(0.2, fac))
-    fac_rej = ca.fmin(1.0, ca.fmax(0.2, 0.9 * err_c ** (-1 / 5)))
+    fac, fac_rej, err_c = pi_step_factors(err, err_prev)
     h_next = ca.if_else(ok, ca.fmax(h_prop, h) * fac, h * fac_rej)
     h_next = ca.if_else(done, h_prop, ca.fmax(ca.fmin(h_next, h_max), 1e-14))
     lo_new, hi_new = ca.fmin(lo, ye_end), ca.fmax(hi, ye_end)

@@ -48,27 +48,13 @@ def _same_structure(loops: Sequence[Any]) -> None:
 
 def _batched_chunk(loop: Any, n_sub: int, n_out: int, n: int, threads: int) -> Any:
     """The compiled per-scenario chunk of ``loop`` mapped over ``n`` scenarios (cached on the loop)."""
-    import casadi as ca
-
-    from gearctl.sim.integrate import _rk4_interval_function, compile_casadi
+    from gearctl.sim.integrate import rk4_chunk_casadi
 
     key = ("batch", n_sub, n_out, n, threads)
     if key in loop.compiled:
         return loop.compiled[key]
-    ck = ("batch-chunk", n_sub, n_out)
-    if ck not in loop.compiled:
-        interval = _rk4_interval_function(loop, n_sub)
-        acc = interval.mapaccum("rk4_chunk_map", n_out, 1, {})
-        na = loop.n_states + 2
-        tx = ca.MX.sym("tx", 1 + na)
-        dt = ca.MX.sym("dt")
-        ks = ca.MX.sym("k", 1, n_out)
-        xs, ext, integ = acc(tx, ca.repmat(dt, 1, n_out), ks)
-        chunk = ca.Function(f"gearctl_rk4s_chunk_{n_sub}x{n_out}", [tx, dt, ks], [xs, ext, integ],
-                            ["tx", "dt", "k"], ["xs", "extremes", "integrals"])
-        # the same Function as the per-scenario path builds: the same cached library
-        loop.compiled[ck] = compile_casadi(chunk)
-    mapped = loop.compiled[ck].map(n, "thread", threads) if n > 1 else loop.compiled[ck]
+    chunk = rk4_chunk_casadi(loop, n_sub, n_out)  # the per-scenario path's own library
+    mapped = chunk.map(n, "thread", threads) if n > 1 else chunk
     loop.compiled[key] = mapped
     return mapped
 

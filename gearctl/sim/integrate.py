@@ -585,10 +585,13 @@ def _rk4_interval_function(loop: ClosedLoop, n_sub: int) -> Any:
     return ca.Function("rk4_interval", [tx, dtm, km], [out[:1 + na], ca.vertcat(lo1, hi1), S1])
 
 
-def _rk4_chunk_function(loop: ClosedLoop, n_sub: int, n_out: int) -> Any:
+def rk4_chunk_casadi(loop: ClosedLoop, n_sub: int, n_out: int) -> Any:
+    """The compiled CasADi Function of ``n_out`` storage intervals of ``n_sub`` RK4 steps each
+    (cached on the loop): what :func:`_rk4_chunk_function` calls through its zero-copy buffers
+    and what :mod:`gearctl.sim.batch` maps over scenarios -- one library for both."""
     import casadi as ca
 
-    key = ("rk4", n_sub, n_out)
+    key = ("rk4-casadi", n_sub, n_out)
     if key in loop.compiled:
         return loop.compiled[key]
     interval = _rk4_interval_function(loop, n_sub)
@@ -600,7 +603,15 @@ def _rk4_chunk_function(loop: ClosedLoop, n_sub: int, n_out: int) -> Any:
     xs, ext, integ = acc(tx, ca.repmat(dt, 1, n_out), ks)
     chunk = ca.Function(f"gearctl_rk4s_chunk_{n_sub}x{n_out}", [tx, dt, ks], [xs, ext, integ],
                         ["tx", "dt", "k"], ["xs", "extremes", "integrals"])
-    compiled = _fast(compile_casadi(chunk))
+    loop.compiled[key] = compile_casadi(chunk)
+    return loop.compiled[key]
+
+
+def _rk4_chunk_function(loop: ClosedLoop, n_sub: int, n_out: int) -> Any:
+    key = ("rk4", n_sub, n_out)
+    if key in loop.compiled:
+        return loop.compiled[key]
+    compiled = _fast(rk4_chunk_casadi(loop, n_sub, n_out))
     loop.compiled[key] = compiled
     return compiled
 
@@ -677,6 +688,50 @@ _DP_B = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0)
 _DP_E = (71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)
 
 
+def dopri_attempt(F: Any, t: Any, z: Any, f0: Any, h: Any, n_err: int) -> tuple[list, Any, Any, Any]:
+    """One Dormand-Prince 5(4) attempt of step ``h`` from ``(t, z)`` (symbolic, CasADi).
+
+    ``F(t, z) -> (dz/dt, y)`` is the right-hand side with an output ``y``; ``f0`` is ``dz/dt`` at
+    ``(t, z)`` (FSAL). Returns the seven stage derivatives, ``y`` of the last stage, the
+    5th-order solution and the embedded error estimate of the first ``n_err`` components
+    (the quadrature states after them are not error-controlled). Shared by the continuous
+    integrator and the sampled loop (:mod:`gearctl.drive.adaptive`).
+    """
+    ks = [f0]
+    ye_end = None
+    for i in range(1, 7):
+        zi = z
+        for j, a in enumerate(_DP_A[i]):
+            if a != 0.0:
+                zi = zi + h * a * ks[j]
+        ki, ye = F(t + _DP_C[i] * h, zi)
+        ks.append(ki)
+        ye_end = ye
+    z5 = z
+    for b, k in zip(_DP_B, ks):
+        if b != 0.0:
+            z5 = z5 + h * b * k
+    err_vec = 0.0
+    for e, k in zip(_DP_E, ks):
+        if e != 0.0:
+            err_vec = err_vec + h * e * k[:n_err]
+    return ks, ye_end, z5, err_vec
+
+
+def pi_step_factors(err: Any, err_prev: Any) -> tuple[Any, Any, Any]:
+    """Step-size factors after an accepted and after a rejected attempt: the PI controller of
+    Hairer, Norsett & Wanner II.4, fac = 0.9 err^(-0.7/5) err_prev^(0.4/5) within [0.2, 5], and
+    0.9 err^(-1/5) within [0.2, 1] (symbolic, CasADi); third, the error clipped at 1e-10 that an
+    accepted attempt hands on as the next ``err_prev``."""
+    import casadi as ca
+
+    err_c = ca.fmax(err, 1e-10)
+    fac = 0.9 * err_c ** (-0.7 / 5) * ca.fmax(err_prev, 1e-4) ** (0.4 / 5)
+    fac = ca.fmin(5.0, ca.fmax(0.2, fac))
+    fac_rej = ca.fmin(1.0, ca.fmax(0.2, 0.9 * err_c ** (-1 / 5)))
+    return fac, fac_rej, err_c
+
+
 def _hermite(t0, t1, x0, x1, f0, f1, tq):
     """Cubic Hermite interpolation of each state column between (t0, x0, f0) and (t1, x1, f1)."""
     h = t1 - t0
@@ -732,32 +787,11 @@ def _dopri_attempts_function(loop: ClosedLoop, n_attempts: int) -> Any:
         xa_dot, ye, yi = stat(tt, zz[:na])
         return ca.vertcat(xa_dot, yi), ye
 
-    ks = [f0]
-    ye_end = None
-    for i in range(1, 7):
-        zi = z
-        for j, a in enumerate(_DP_A[i]):
-            if a != 0.0:
-                zi = zi + h * a * ks[j]
-        ki, ye = F(t + _DP_C[i] * h, zi)
-        ks.append(ki)
-        ye_end = ye
-    z5 = z
-    for b, k in zip(_DP_B, ks):
-        if b != 0.0:
-            z5 = z5 + h * b * k
-    err_vec = 0.0
-    for e, k in zip(_DP_E, ks):
-        if e != 0.0:
-            err_vec = err_vec + h * e * k[:na]
+    ks, ye_end, z5, err_vec = dopri_attempt(F, t, z, f0, h, na)
     tol = rtol * scale
     err = ca.sqrt(ca.sumsqr(err_vec / tol) / na)
     ok = err <= 1.0
-    # PI controller (Hairer, Norsett, Wanner II.4): fac = err^-0.7/5 * err_prev^0.4/5
-    err_c = ca.fmax(err, 1e-10)
-    fac = 0.9 * err_c ** (-0.7 / 5) * ca.fmax(err_prev, 1e-4) ** (0.4 / 5)
-    fac = ca.fmin(5.0, ca.fmax(0.2, fac))
-    fac_rej = ca.fmin(1.0, ca.fmax(0.2, 0.9 * err_c ** (-1 / 5)))
+    fac, fac_rej, err_c = pi_step_factors(err, err_prev)
     h_next = ca.if_else(ok, ca.fmax(h_prop, h) * fac, h * fac_rej)
     h_next = ca.fmax(ca.fmin(h_next, h_max), 1e-14)
     # dense output inside the step (cubic Hermite of the state) for the extremes
