@@ -67,6 +67,8 @@ def model_step(dynamics: Any, p_values: np.ndarray, load_index: int, sample_time
     """CasADi Function (x, u, T2) -> x after one sample of RK4 on the model (u held) [SX]."""
     import casadi as ca
 
+    from gearctl.symbolic.discrete import rk4_substeps
+
     m = max(1, math.ceil(sample_time / MAX_SUBSTEP - 1e-9))
     h = sample_time / m
     x = ca.SX.sym("x", 4)
@@ -74,13 +76,7 @@ def model_step(dynamics: Any, p_values: np.ndarray, load_index: int, sample_time
     T2 = ca.SX.sym("T2")
     p = ca.SX(ca.DM(np.asarray(p_values, dtype=float)))
     p[load_index] = T2
-    xs = x
-    for _ in range(m):
-        k1 = dynamics(xs, u, p)
-        k2 = dynamics(xs + h / 2 * k1, u, p)
-        k3 = dynamics(xs + h / 2 * k2, u, p)
-        k4 = dynamics(xs + h * k3, u, p)
-        xs = xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xs = rk4_substeps(dynamics, x, h, m, u, p)
     return ca.Function("observer_model_step", [x, u, T2], [xs], ["x", "u", "T2"], ["x_next"])
 
 

@@ -359,6 +359,7 @@ def gear_nmpc(pair: Any = None, *, Ts: float = 1e-4, horizon: int = 10, harmonic
 
     from gearctl import defaults
     from gearctl.models import pair2dof
+    from gearctl.symbolic.discrete import rk4_substeps
     if pair is None:
         from gearctl.catalog import default_pair
 
@@ -384,14 +385,7 @@ def gear_nmpc(pair: Any = None, *, Ts: float = 1e-4, horizon: int = 10, harmonic
     x = ca.SX.sym("x", 4)
     u = ca.SX.sym("u", 1)
     f = ca.Function("f", [x, u], [system.dynamics(x, u, ca.DM(pv))])
-    h = Ts / m
-    xk = x
-    for _ in range(m):
-        k1 = f(xk, u)
-        k2 = f(xk + h / 2 * k1, u)
-        k3 = f(xk + h / 2 * k2, u)
-        k4 = f(xk + h * k3, u)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xk = rk4_substeps(f, x, Ts / m, m, u)
     p = ca.SX.sym("p", 1)
     F = ca.Function("F", [x, u, p], [xk])
     w2ref = speed / ratio
@@ -431,6 +425,7 @@ def simulate_mpc(mpc: MPC, info: dict[str, Any], *, t_end: float = 0.01, dt: flo
     from gearctl.catalog import default_pair
     from gearctl.models import operating_point, pair2dof
     from gearctl.sim.cases import plant_stiffness_model
+    from gearctl.symbolic.discrete import rk4_substeps
 
     t_end = check_positive("t_end", t_end, "s")
     dt = check_positive("dt", dt, "s")
@@ -452,12 +447,7 @@ def simulate_mpc(mpc: MPC, info: dict[str, Any], *, t_end: float = 0.01, dt: flo
     pp = ca.SX(ca.DM(pv))
     pp[0] = T2
     f = ca.Function("plant", [x, u, T2], [system.dynamics(x, u, pp)])
-    h = dt
-    k1 = f(x, u, T2)
-    k2 = f(x + h / 2 * k1, u, T2)
-    k3 = f(x + h / 2 * k2, u, T2)
-    k4 = f(x + h * k3, u, T2)
-    step = ca.Function("rk4", [x, u, T2], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    step = ca.Function("rk4", [x, u, T2], [rk4_substeps(f, x, dt, 1, u, T2)])
     hold = step.fold(n_sub)
     ratio = float(info["ratio"])
     speed = float(info["speed_rad_per_s"])

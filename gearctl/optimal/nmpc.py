@@ -129,6 +129,8 @@ def build_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int 
     """
     import casadi as ca
 
+    from gearctl.symbolic.discrete import rk4_substeps
+
     if cfg.plant not in ("2dof", "6dof"):
         raise ModelNotApplicable(f"the NMPC is built on the 2-DOF or 6-DOF model (got plant "
                                  f"{cfg.plant!r})")
@@ -165,14 +167,7 @@ def build_nmpc(cfg: Any, *, Ts: float = 1e-4, horizon: int = 10, harmonics: int 
     pp = ca.SX(ca.DM(pv))
     pp[0] = T2
     f = ca.Function("f", [x, u, T2], [system.dynamics(x, u, pp)])
-    h = Ts / m
-    xk = x
-    for _ in range(m):
-        k1 = f(xk, u, T2)
-        k2 = f(xk + h / 2 * k1, u, T2)
-        k3 = f(xk + h / 2 * k2, u, T2)
-        k4 = f(xk + h * k3, u, T2)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xk = rk4_substeps(f, x, Ts / m, m, u, T2)
     ps = ca.SX.sym("ps", N_STAGE_P)
     F = ca.Function("F", [x, u, ps], [ca.substitute(xk, T2, ps[4])])
 
