@@ -1009,9 +1009,15 @@ class HelicalPair:
     def summary(self) -> dict[str, object]:
         """The transverse pair's summary plus the helical values (units in keys)."""
         out = self.transverse.summary()
+        out.update({"pinion": self.pinion.summary(), "gear": self.gear.summary(),
+                    **self.helical_summary()})
+        return out
+
+    def helical_summary(self) -> dict[str, object]:
+        """The helical values alone (units in keys): helix and base helix angles, hands, normal
+        and transverse module and pressure angle, contact and overlap ratios, axial pitch."""
         t = self.transverse
-        out.update({
-            "pinion": self.pinion.summary(), "gear": self.gear.summary(),
+        return {
             "helix_angle_rad": self.helix_angle, "base_helix_angle_rad": self.base_helix_angle,
             "pinion_hand": self.pinion.hand, "gear_hand": self.gear.hand,
             "normal_module_m": self.pinion.module,
@@ -1025,5 +1031,4 @@ class HelicalPair:
             "total_contact_ratio": self.total_contact_ratio,
             "axial_pitch_m": (math.pi * self.pinion.module / math.sin(self.helix_angle)
                               if self.helix_angle else None),
-        })
-        return out
+        }

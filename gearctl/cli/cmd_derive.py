@@ -150,13 +150,7 @@ def run(args: argparse.Namespace) -> int:
         "expressions": {"text": _text_expressions(nf)},
     })
     if md.get("helical"):  # the transverse values and the static axial mesh force (6-DOF)
-        helical = {"helix_angle_rad": float(pair.helix_angle),
-                   "base_helix_angle_rad": float(pair.base_helix_angle),
-                   "transverse_module_m": float(pair.transverse.pinion.module),
-                   "transverse_pressure_angle_rad": float(pair.transverse.pinion.pressure_angle),
-                   "transverse_contact_ratio": float(pair.transverse_contact_ratio),
-                   "overlap_ratio": float(pair.overlap_ratio),
-                   "total_contact_ratio": float(pair.total_contact_ratio)}
+        helical = pair.helical_summary()
         if "axial_force" in md:
             helical["static_axial_force_N"] = float(md["axial_force"](x_op, p_op))
         summary["helical"] = helical

@@ -282,21 +282,30 @@ class Drivetrain:
         raise InputError(f"train {self.name!r}: no body {name!r} (bodies: "
                          f"{[b.name for b in self.bodies]})")
 
+    def _links(self) -> list[tuple[str, str, float, str, str]]:
+        """Every mesh and shaft both ways: (from body, to body, speed ratio, "stage" or "shaft",
+        its name)."""
+        links: list[tuple[str, str, float, str, str]] = []
+        for m in self.meshes:
+            rr = m.pair.pinion.teeth / m.pair.gear.teeth
+            links += [(m.driver, m.driven, rr, "stage", m.name),
+                      (m.driven, m.driver, 1.0 / rr, "stage", m.name)]
+        for sh in self.shafts:
+            links += [(sh.bodies[0], sh.bodies[1], 1.0, "shaft", sh.name),
+                      (sh.bodies[1], sh.bodies[0], 1.0, "shaft", sh.name)]
+        return links
+
     def power_path(self) -> tuple[str, ...]:
         """Names of the stages (and shafts) on the chain from the motor to the load body, in order
         (a depth-first search over the meshes and shafts; the trains here are chains)."""
-        links: list[tuple[str, str, str]] = []
-        for m in self.meshes:
-            links += [(m.driver, m.driven, m.name), (m.driven, m.driver, m.name)]
-        for sh in self.shafts:
-            links += [(sh.bodies[0], sh.bodies[1], sh.name), (sh.bodies[1], sh.bodies[0], sh.name)]
+        links = self._links()
         stack: list[tuple[str, tuple[str, ...], frozenset[str]]] = [
             (self.motor, (), frozenset({self.motor}))]
         while stack:
             body, path, seen = stack.pop()
             if body == self.load:
                 return path
-            for a, b, name in links:
+            for a, b, _, _, name in links:
                 if a == body and b not in seen:
                     stack.append((b, (*path, name), seen | {b}))
         return ()
@@ -309,19 +318,13 @@ class Drivetrain:
         """
         speed = {self.motor: 1.0}
         frontier = [self.motor]
-        links: list[tuple[str, str, float, str]] = []
-        for m in self.meshes:
-            rr = m.pair.pinion.teeth / m.pair.gear.teeth
-            links += [(m.driver, m.driven, rr, f"stage {m.name!r}"),
-                      (m.driven, m.driver, 1.0 / rr, f"stage {m.name!r}")]
-        for s in self.shafts:
-            links += [(s.bodies[0], s.bodies[1], 1.0, f"shaft {s.name!r}"),
-                      (s.bodies[1], s.bodies[0], 1.0, f"shaft {s.name!r}")]
+        links = self._links()
         while frontier:
             a = frontier.pop()
-            for src, dst, rr, what in links:
+            for src, dst, rr, kind, name in links:
                 if src != a:
                     continue
+                what = f"{kind} {name!r}"
                 w = speed[a] * rr
                 if dst in speed:
                     if not math.isclose(speed[dst], w, rel_tol=1e-9):
@@ -531,20 +534,14 @@ class Drivetrain:
 
 
 def _helical_summary(train: Drivetrain, m: Mesh, speeds: dict[str, float]) -> dict[str, Any]:
-    """A helical stage's transverse values, overlap and total contact ratios and, for a stage on
+    """A helical stage's helical values (:meth:`HelicalPair.helical_summary`) and, for a stage on
     the motor-to-load path, the static axial mesh force under the train's load: F_a = F tan
     beta_b, F = T_L |w_load / w_driven| / r_b,driven (rigid train, no losses: the load's power
     flows through the stage). {} for a spur stage."""
     if not m.helical:
         return {}
-    pair = m.pair
-    beta_b = float(pair.base_helix_angle)
-    out = {"helix_angle_rad": float(pair.pinion.helix_angle),
-           "base_helix_angle_rad": beta_b,
-           "transverse_module_m": float(m.section.pinion.module),
-           "transverse_pressure_angle_rad": float(m.section.pinion.pressure_angle),
-           "overlap_ratio": float(pair.overlap_ratio),
-           "total_contact_ratio": float(pair.total_contact_ratio)}
+    out = m.pair.helical_summary()
+    beta_b = float(m.pair.base_helix_angle)
     if m.name in train.power_path():
         force = abs(train.load_torque * speeds[train.load] / speeds[m.driven]) / float(
             m.section.gear.base_radius)
