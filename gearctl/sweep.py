@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from gearctl._cache import cache_key
+from gearctl._interrupt import raise_if_pending
 from gearctl._io import atomic_write_bytes, atomic_write_json, atomic_write_text, to_jsonable
 from gearctl._progress import progress
 from gearctl.config import RunConfig, apply_overrides, config_to_dict, flatten_config
@@ -898,8 +899,6 @@ def run_sweep(base: RunConfig, axes: Sequence[Axis | RandomAxis | str], *,
             result.path = _write_table(out, others + result.rows, axis_keys)
             # a Ctrl-C during the write may have landed in a destructor (pyarrow's
             # ParquetWriter.__del__) and been dropped: stop here (gearctl._interrupt)
-            from gearctl._interrupt import raise_if_pending
-
             raise_if_pending()
 
     def record_point(task: tuple, outcome: dict[str, Any]) -> None:

@@ -543,13 +543,7 @@ class _RowWriter:
 
 
 def _write_simulation(run: Run, result: SimulationStageResult) -> None:
-    for r in result.rows:
-        if r.result is not None and not r.file:  # not written by the stage's _RowWriter
-            rel = _row_file(r.case, r.label)
-            path = run.out_dir / rel
-            path.parent.mkdir(parents=True, exist_ok=True)
-            run.track(r.result.to_npz(path))
-            r.file = rel
+    """``simulation.json`` and ``headline.csv`` (the rows' npz files are the _RowWriter's)."""
     run.write_json("simulation.json",
                    {**result.summary(), "controller_stiffness": stiffness_spec(run.config)})
     rows = [r.summary() for r in result.rows]

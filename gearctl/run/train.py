@@ -447,8 +447,7 @@ def torque_limit_note(cells: list[dict[str, Any]], limit: float | None) -> str:
     laws: dict[str, list[float]] = {}
     for c in cells:
         if c.get("exceeds_torque_limit"):
-            laws.setdefault(str(c.get("law")), []).append(
-                float(c.get("metrics", {}).get("peak_input_torque_N_m", math.nan)))
+            laws.setdefault(str(c.get("law")), []).append(_peak(c))
     if not laws:
         return f"Every law stays within the motor's torque limit of {limit:g} N·m."
     parts = [f"{law} in {len(p)} (peak {min(map(abs, p)):.3g} N·m or more)"
