@@ -291,6 +291,14 @@ def _jsonable(obj: Any) -> Any:
 RK4_STEP_FACTOR = 1.5
 
 
+def step_for_mode(lam: float, max_dt: float, factor: float = RK4_STEP_FACTOR) -> float:
+    """RK4 step [s] for a loop whose fastest mode is ``lam`` [1/s]: min(max_dt, factor / lam),
+    rounded down to two significant digits (the verdict's cells and the train loops)."""
+    dt = min(max_dt, factor / max(lam, 1e-12))
+    digits = 10.0 ** (math.floor(math.log10(dt)) - 1)
+    return float(f"{math.floor(dt / digits * (1 + 1e-12)) * digits:.2g}")
+
+
 def stable_step(dt: float, fastest: float, quick: bool) -> tuple[float, str]:
     """Check the RK4 step ``dt`` [s] against the fastest internal-dynamics mode [1/s].
 

@@ -465,11 +465,9 @@ def stable_step(lam: float, max_dt: float = 5e-6, factor: float | None = None) -
     ``factor`` defaults to :data:`gearctl.run.stages.RK4_STEP_FACTOR` (1.5; RK4's real-axis
     stability limit is |lambda| dt ~ 2.8).
     """
-    if factor is None:
-        from gearctl.run.stages import RK4_STEP_FACTOR as factor
-    dt = min(max_dt, factor / max(lam, 1e-12))
-    digits = 10.0 ** (math.floor(math.log10(dt)) - 1)
-    return float(f"{math.floor(dt / digits * (1 + 1e-12)) * digits:.2g}")
+    from gearctl.run.stages import RK4_STEP_FACTOR, step_for_mode
+
+    return step_for_mode(lam, max_dt, RK4_STEP_FACTOR if factor is None else factor)
 
 
 def _te_per_stage(train: Drivetrain, x: np.ndarray, t: np.ndarray, t0: float) -> dict[str, Any]:

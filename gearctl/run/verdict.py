@@ -39,7 +39,13 @@ from gearctl.errors import GearctlError, ModelNotApplicable
 from gearctl.registry import STIFFNESS_MODELS
 from gearctl.run.results import GeometryResult, StiffnessResult, VerdictCell, VerdictMatrixResult
 from gearctl.run.simulation import SimTask, replace_integrator
-from gearctl.run.stages import RK4_STEP_FACTOR, StageInterrupted, run_task_list, storage_rate
+from gearctl.run.stages import (
+    RK4_STEP_FACTOR,  # noqa: F401 (the cell step's factor, in the docs above)
+    StageInterrupted,
+    run_task_list,
+    step_for_mode,
+    storage_rate,
+)
 
 if TYPE_CHECKING:
     from gearctl.run.pipeline import Run
@@ -87,9 +93,7 @@ def cell_step(pair: Any, curve: Any, damping_ratio: float, scale: float, law: st
               max_dt: float = MAX_DT) -> float:
     """RK4 step of one cell [s]: min(max_dt, RK4_STEP_FACTOR / fastest mode), rounded down to
     two significant digits."""
-    dt = min(max_dt, RK4_STEP_FACTOR / fastest_mode(pair, curve, damping_ratio, scale, law))
-    digits = 10.0 ** (math.floor(math.log10(dt)) - 1)
-    return float(f"{math.floor(dt / digits * (1 + 1e-12)) * digits:.2g}")
+    return step_for_mode(fastest_mode(pair, curve, damping_ratio, scale, law), max_dt)
 
 
 def fold_length(dts: Any, rate: float) -> int:
