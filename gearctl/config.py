@@ -220,8 +220,9 @@ class DesignConfig:
 class IntegratorConfig:
     """``[integrator]``: time integration of the closed loop."""
 
-    method: str = _f(defaults.METHOD, "str", "fixed-step RK4 (the thesis' ode4) or 'auto' (adaptive)",
-                     choices=("rk4", "auto"))
+    method: str = _f(defaults.METHOD, "str", "'auto' (compiled adaptive Dormand-Prince 5(4), more "
+                     "accurate and faster, see docs/simulation.md) or 'rk4' (fixed step dt, the "
+                     "thesis' ode4)", choices=("rk4", "auto"))
     dt: float = _f(defaults.DT, "time", "RK4 step (the thesis' 1 us; 2 us changes the headline "
                    "metrics by < 2 % and halves the run time, see docs/running.md); must be < t_end",
                    low=1e-9, high=1e-2)
@@ -251,7 +252,7 @@ class SimulationConfig:
                       "(1: in this process; --quick always uses 1)", low=1, high=256)
     quick_t_end: float = _f(1.5, "time", "horizon with --quick", low=0.0, low_inclusive=False,
                             high=3600.0)
-    quick_dt: float = _f(1e-5, "time", "RK4 step with --quick", low=1e-9, high=1e-2)
+    quick_dt: float = _f(1e-5, "time", "RK4 step with --quick (method rk4)", low=1e-9, high=1e-2)
 
 
 @dataclass(frozen=True)

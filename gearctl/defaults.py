@@ -28,8 +28,13 @@ PLANT_MODEL = "fe"
 DERIVE_STIFFNESS_MODEL = PLANT_MODEL
 #: Mesh damping ratio of plant and controller models [-]. An *assumption*: the thesis gives none.
 DAMPING_RATIO = 0.07
-#: Integrator and its settings.
-METHOD = "rk4"
+#: Integrator and its settings. The compiled adaptive Dormand-Prince 5(4) ('auto') is the
+#: default, by evidence (docs/simulation.md, "Which integrator"): against a DOPRI5 reference at
+#: rtol 1e-9/1e-10 it is the more accurate on the transmission error in every case x law x plant
+#: measured and within 1.4e-3 on every headline metric where RK4 at 1 us is off by up to 1.1e-2,
+#: at 0.3-0.5x the CPU; it steps exactly onto the mesh-stiffness jumps (both directions of
+#: rotation) and onto a held load's steps. RK4 at the thesis' 1 us stays one flag away ('rk4').
+METHOD = "auto"
 DT = 1e-6          # RK4 step [s] (the thesis' Simulink step)
 RTOL = 1e-6        # relative tolerance of the adaptive integrator [-]
 T_END = 20.0       # horizon of the thesis' case studies [s]

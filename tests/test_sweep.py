@@ -380,6 +380,7 @@ def test_batched_executor_gives_the_rows_of_the_serial_one(tmp_path):
     from gearctl.sweep import make_executor, run_sweep
 
     base = apply_overrides(RunConfig(), {"integrator.t_end": "0.02s", "integrator.dt": "1e-5s",
+                                         "integrator.method": "rk4",
                                          "integrator.output_rate": "2kHz", "simulation.cases": "1",
                                          "controller.laws": "pinion", "stiffness.plant": "energy"})
     axes = ["controller.stiffness_scale=0.95,1.05", "load.torque=18,22"]

@@ -67,7 +67,13 @@ def _attempt_function(sl: Any, rhs: Any, n_ext: int, n_int: int) -> Any:
     """
     import casadi as ca
 
-    from gearctl.sim.integrate import DENSE_POINTS, _hermite, dopri_attempt, pi_step_factors
+    from gearctl.sim.integrate import (
+        DENSE_POINTS,
+        _hermite,
+        dopri_attempt,
+        pi_step_factors,
+        stiffness_event_cap,
+    )
 
     n_c = sl.n_cont
     nz = n_c + n_int
@@ -84,20 +90,7 @@ def _attempt_function(sl: Any, rhs: Any, n_ext: int, n_int: int) -> Any:
     done = rem <= 1e-9 * Ts
     h_prop = h
     h = ca.if_else(done, 0.0, ca.fmin(h, rem))
-    plant = sl.loop.plant
-    breaks = tuple(getattr(plant, "stiffness_breaks", ()) or ())
-    period = float(getattr(plant, "stiffness_period", 0.0) or 0.0)
-    if breaks and period > 0:  # the same event capping as gearctl.sim.integrate
-        th1 = z[plant.index["theta1"]]
-        w1 = z[plant.index["omega1"]]
-        dmin = None
-        for b in breaks:
-            d = b - th1
-            d = d - period * ca.floor(d / period)
-            d = ca.if_else(d < 1e-12 * period, d + period, d)
-            dmin = d if dmin is None else ca.fmin(dmin, d)
-        h_event = ca.if_else(w1 > 1e-6, dmin / ca.fmax(w1, 1e-6) * (1 + 1e-9) + 1e-13, h)
-        h = ca.fmin(h, h_event)
+    h = stiffness_event_cap(sl.loop.plant, z, h)  # the same event capping as gearctl.sim.integrate
 
     def F(tt: Any, zz: Any) -> tuple[Any, Any]:
         xd, ye, yi = rhs(tt, zz[:n_c], u)

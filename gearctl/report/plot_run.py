@@ -313,7 +313,11 @@ def plot_verdict_matrix(verdict: Any, fig: Any = None) -> Any:
                     )
                 dark = bool(math.isfinite(grid[i, j]) and norm(grid[i, j]) < 0.6)
                 a.text(j, i, text, ha="center", va="center", fontsize=10, color="w" if dark else "k")
-                if verdict.winners.get((p, z, s)) == law:
+                tied = getattr(verdict, "ties", {}).get((p, z, s), [])
+                if law in tied:
+                    a.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, lw=2.2, ec="k",
+                                              ls="--"))
+                elif verdict.winners.get((p, z, s)) == law:
                     a.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, lw=2.2, ec="k"))
         im = a.imshow(np.ma.masked_invalid(grid), cmap=cmap, norm=norm, aspect="auto")
         a.set_facecolor("#eeeeee")

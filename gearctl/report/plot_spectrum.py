@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["plot_order_map", "plot_order_spectrum"]
+__all__ = ["envelope", "plot_order_map", "plot_order_spectrum"]
 
 
 def _axes(ax: Any, figsize: tuple[float, float]) -> tuple[Any, Any]:
@@ -17,6 +17,40 @@ def _axes(ax: Any, figsize: tuple[float, float]) -> tuple[Any, Any]:
         fig, ax = plt.subplots(figsize=figsize, layout="constrained")
         return fig, ax
     return ax.figure, ax
+
+
+#: Points per line above which :func:`envelope` thins a line for drawing.
+ENVELOPE_BINS = 2000
+
+
+def envelope(x: Any, y: Any, bins: int = ENVELOPE_BINS) -> tuple[Any, Any]:
+    """A long line thinned for drawing without changing what is drawn: ``x`` (increasing) cut
+    into ``bins`` runs of equal length, each run's lowest and highest point kept in their order
+    (every peak and every trough of the line survive; a figure a few thousand pixels wide
+    cannot show more). Lines of at most ``2 * bins`` points come back unchanged. A 20 s run's
+    steady-window spectrum has ~130,000 bins per law; drawing them took ~2.5 s of the report."""
+    import numpy as np
+
+    x, y = np.asarray(x), np.asarray(y)
+    n = x.size
+    if n <= 2 * bins:
+        return x, y
+    edges = np.linspace(0, n, bins + 1).astype(np.int64)
+    starts = edges[:-1]
+    lo = np.minimum.reduceat(y, starts)
+    hi = np.maximum.reduceat(y, starts)
+    idx = np.arange(n)
+    i_lo = np.empty(bins, dtype=np.int64)
+    i_hi = np.empty(bins, dtype=np.int64)
+    seg = np.repeat(np.arange(bins), np.diff(edges))
+    # first index of each run's minimum and maximum
+    big = np.int64(n)
+    i_lo[:] = np.minimum.reduceat(np.where(y == lo[seg], idx, big), starts)
+    i_hi[:] = np.minimum.reduceat(np.where(y == hi[seg], idx, big), starts)
+    pick = np.sort(np.concatenate([i_lo, i_hi]))
+    pick = pick[pick < n]  # a run of NaNs has neither
+    pick = pick[np.concatenate([[True], np.diff(pick) > 0])] if pick.size else pick
+    return x[pick], y[pick]
 
 
 def plot_order_spectrum(spectrum: Any, ax: Any = None, max_order: float = 6.0,
@@ -37,8 +71,8 @@ def plot_order_spectrum(spectrum: Any, ax: Any = None, max_order: float = 6.0,
     fig, ax = _axes(ax, (6.4, 3.4))
     order, amp = np.asarray(spectrum.order), np.asarray(spectrum.amplitude)
     keep = (order > 0) & (order <= max_order)
-    ax.semilogy(order[keep], np.maximum(amp[keep], 1e-300), lw=0.8, color=color,
-                label=label or spectrum.signal)
+    x, y = envelope(order[keep], np.maximum(amp[keep], 1e-300))
+    ax.semilogy(x, y, lw=0.8, color=color, label=label or spectrum.signal)
     top = float(np.nanmax(order)) if order.size else max_order
     for k in range(1, int(min(max_order, top)) + 1):
         ax.axvline(k, color="0.6", lw=0.6, ls=":")

@@ -333,7 +333,9 @@ def _verdict_matrix(page: HtmlReport, results: Any, figs: _Figures) -> None:
     counts = vm.win_counts()
     if counts:
         page.table(
-            [[law_label(k) if k != "none" else "no law tracks", v] for k, v in sorted(counts.items())],
+            [[law_label(k) if k not in ("none", "tie") else
+              ("no law tracks" if k == "none" else f"tie (within {vm.tie_margin:.0%})"), v]
+             for k, v in sorted(counts.items())],
             header=["smoothest law that tracks", "conditions"],
             caption="Who wins how often",
         )
@@ -345,7 +347,8 @@ def _verdict_matrix(page: HtmlReport, results: Any, figs: _Figures) -> None:
         figs.add(
             plot_verdict_matrix(vm),
             "Verdict matrix as a heat map: ripple of every law that tracks; "
-            "the frame marks the winner of each condition. Every cell is in summary.json "
+            "the frame marks the winner of each condition (a dashed frame: laws that tie, "
+            f"within {vm.tie_margin:.0%}). Every cell is in summary.json "
             "(verdict_matrix).",
         )
 

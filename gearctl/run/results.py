@@ -621,6 +621,12 @@ class VerdictMatrixResult:
     winners : dict of tuple to str or None
         (plant_model, damping_ratio, stiffness_scale) -> smoothest law among those that track
         (None when no law tracks in that condition).
+    ties : dict of tuple to list of str
+        Conditions whose smoothest laws are within ``tie_margin`` of each other -> those laws,
+        smoothest first (:func:`gearctl.run.verdict.ties`); such a condition has no winner in
+        :meth:`win_counts` (key ``"tie"``) or in the headline.
+    tie_margin : float
+        Relative ripple gap below which two laws tie [-].
     headline : str
         The sentence: which law is smoothest, under which conditions, how the cells split.
     interrupted : bool
@@ -644,6 +650,8 @@ class VerdictMatrixResult:
     interrupted: bool = False
     quick: bool = False
     notes: list[str] = field(default_factory=list)
+    ties: dict[tuple[str, float, float], list[str]] = field(default_factory=dict)
+    tie_margin: float = 0.0
 
     def cell(self, plant_model: str, damping_ratio: float, stiffness_scale: float,
              controller: str) -> VerdictCell | None:
@@ -656,10 +664,11 @@ class VerdictMatrixResult:
 
     def win_counts(self) -> dict[str, int]:
         """Law -> number of conditions in which it is the smoothest law that tracks
-        (key ``"none"``: conditions where no law tracks)."""
+        (key ``"none"``: conditions where no law tracks; ``"tie"``: conditions whose smoothest
+        laws are within ``tie_margin`` of each other, see ``ties``)."""
         out: dict[str, int] = {}
-        for w in self.winners.values():
-            key = w if w is not None else "none"
+        for cond, w in self.winners.items():
+            key = "tie" if cond in self.ties else (w if w is not None else "none")
             out[key] = out.get(key, 0) + 1
         return out
 
@@ -671,8 +680,10 @@ class VerdictMatrixResult:
                 "t_end_s": self.t_end, "dt_s": self.dt, "run_up": self.run_up,
                 "steady_start_s": self.steady_start,
                 "winners": [{"plant_model": k[0], "damping_ratio": k[1], "stiffness_scale": k[2],
-                             "smoothest_tracking_law": v} for k, v in self.winners.items()],
-                "win_counts": self.win_counts(), "headline": self.headline,
+                             "smoothest_tracking_law": v, "tied_laws": list(self.ties.get(k, []))}
+                            for k, v in self.winners.items()],
+                "win_counts": self.win_counts(), "tie_margin": self.tie_margin,
+                "headline": self.headline,
                 "interrupted": self.interrupted, "quick": self.quick, "notes": list(self.notes)}
 
 

@@ -30,7 +30,8 @@ import numpy as np
 from gearctl.config import RunConfig, config_to_dict
 from gearctl.errors import DivergenceError, InputError, ModelNotApplicable
 
-__all__ = ["SimTask", "TaskOutcome", "make_load", "run_task", "simulate_case", "stiffness_spec"]
+__all__ = ["SimTask", "TaskOutcome", "make_load", "run_task", "simulate_case", "stiffness_spec",
+           "tenth_tolerance"]
 
 
 def make_load(cfg: RunConfig, case: int, duration: float) -> Any:
@@ -360,12 +361,19 @@ def _to_cache(task: SimTask, out: TaskOutcome) -> None:
     ResultCache("run-simulation").put(task_key(task), arrays, meta)
 
 
+def tenth_tolerance(rtol: float) -> float:
+    """A tenth of a tolerance, without the binary tail (1e-5 / 10 is 1.0000000000000002e-06):
+    the finer integrator of a divergence check or a retry (run and train verdicts)."""
+    return float(f"{rtol / 10.0:.12g}")
+
+
 #: A divergence is "physical" when half the RK4 step diverges within this relative time of it.
 SAME_TIME_RTOL = 0.05
 
 
 def diagnose_divergence(task: SimTask, t_div: float, message: str) -> str:
-    """Classify a divergence of ``task`` at ``t_div`` [s] by re-running it with half the RK4 step.
+    """Classify a divergence of ``task`` at ``t_div`` [s] by re-running it with half the RK4 step
+    (the adaptive integrator: a tenth of its tolerance).
 
     Up to ``1.25 t_div + 50 ms``: a divergence at the same time (within
     :data:`SAME_TIME_RTOL`, or 10 ms) is *physical* -- the closed loop itself is unstable, not the
@@ -375,8 +383,17 @@ def diagnose_divergence(task: SimTask, t_div: float, message: str) -> str:
     if not math.isfinite(t_div) or t_div <= 0:
         return message
     dt = task.config.integrator.dt
+    adaptive = task.config.integrator.method == "auto"
+    rtol = task.config.integrator.rtol
     horizon = min(task.config.integrator.t_end, 1.25 * t_div + 0.05)
-    check = dataclasses.replace(task, config=replace_integrator(task.config, dt=dt / 2, t_end=horizon),
+    # the same check with the integrator twice as fine: half the RK4 step, a tenth of the
+    # adaptive integrator's tolerance (halving its unused dt would re-run the same steps)
+    from gearctl.sim.integrate import RTOL_RANGE
+
+    finer = {"rtol": max(tenth_tolerance(rtol), RTOL_RANGE[0])} if adaptive else {"dt": dt / 2}
+    what = (f"a tenth of the tolerance, rtol {finer['rtol']:g}" if adaptive
+            else f"half the RK4 step, {dt / 2:g} s")
+    check = dataclasses.replace(task, config=replace_integrator(task.config, t_end=horizon, **finer),
                                 keep_result=False, cache=False)
     try:
         with warnings.catch_warnings():
@@ -389,13 +406,13 @@ def diagnose_divergence(task: SimTask, t_div: float, message: str) -> str:
     except DivergenceError as exc:
         t2 = float(getattr(exc, "time", math.nan))
         if abs(t2 - t_div) <= max(SAME_TIME_RTOL * t_div, 0.01):
-            return (f"diverged (physical: with half the RK4 step, {dt / 2:g} s, it diverges at "
+            return (f"diverged (physical: with {what}, it diverges at "
                     f"t = {t2:.4g} s too) at t = {t_div:.4g} s. {message}")
-        return (f"diverged at t = {t_div:.4g} s (unclassified: with half the step it diverges at "
+        return (f"diverged at t = {t_div:.4g} s (unclassified: with {what} it diverges at "
                 f"t = {t2:.4g} s). {message}")
     except Exception:  # the check itself failed: say nothing more than the integrator did
         return message
-    return (f"diverged (numerical: with half the RK4 step, {dt / 2:g} s, it runs to "
+    return (f"diverged (numerical: with {what}, it runs to "
             f"t = {horizon:.4g} s) at t = {t_div:.4g} s. {message}")
 
 
@@ -432,7 +449,7 @@ def run_task(task: SimTask) -> TaskOutcome:
         raise
     except Exception as exc:
         out = _classify(exc)
-        if out.status == "diverged" and task.config.integrator.method == "rk4":
+        if out.status == "diverged":
             out.diagnosis = diagnose_divergence(task, out.divergence_time, out.diagnosis)
     out.wall_time = time.perf_counter() - t0
     if task.cache:

@@ -56,6 +56,7 @@ from gearctl._io import atomic_write_json, to_jsonable
 from gearctl._progress import say
 from gearctl.errors import DivergenceError, GearctlError
 from gearctl.models.drivetrain import Drivetrain, derive_train
+from gearctl.run.simulation import tenth_tolerance
 from gearctl.run.verdict import SPEEDUP, exceeds_limit
 
 __all__ = ["DAMPING_RATIOS", "SETTLING_S", "STEADY_S", "STIFFNESS_SCALES", "cell_outcome",
@@ -270,11 +271,6 @@ def _not_applicable_note(not_applicable: dict[str, str]) -> str:
                                            for m, why in sorted(not_applicable.items())) + "."
 
 
-def _tenth(rtol: float) -> float:
-    """A tenth of a tolerance, without the binary tail (1e-5 / 10 is 1.0000000000000002e-06)."""
-    return float(f"{rtol / 10.0:.12g}")
-
-
 def _retry_diverged(tasks: list[dict[str, Any]], done: dict[int, dict[str, Any]], workers: int,
                     desc: str) -> bool:
     """Run every diverged cell of ``done`` again at a tenth of its tolerance (in place).
@@ -288,7 +284,7 @@ def _retry_diverged(tasks: list[dict[str, Any]], done: dict[int, dict[str, Any]]
     idx = [i for i in sorted(done) if done[i].get("status") == "diverged"]
     if not idx:
         return False
-    retry = [{**tasks[i], "rtol": _tenth(tasks[i]["rtol"])} for i in idx]
+    retry = [{**tasks[i], "rtol": tenth_tolerance(tasks[i]["rtol"])} for i in idx]
     again, interrupted = _run_cells(retry, workers, desc + " (diverged: tighter tolerance)")
     for j, i in enumerate(idx):
         if j not in again:
@@ -619,7 +615,7 @@ def _step_check(cells: list[dict[str, Any]], base: dict[str, Any], workers: int
                and nominal_model(c) and c.get("status") == "ok" and c.get("tracks")]
     ranked = sorted(nominal, key=_ripple)[:2]
     tasks = [{**base, "law": c["law"], "case": 1, "damping_ratio": 0.07, "stiffness_scale": 1.0,
-              "rtol": _tenth(base["rtol"]),
+              "rtol": tenth_tolerance(base["rtol"]),
               **({"plant_model": c["plant_model"]} if c.get("plant_model") else {})}
              for c in ranked]
     done, interrupted = _run_cells(tasks, workers, "train step check")
@@ -629,7 +625,7 @@ def _step_check(cells: list[dict[str, Any]], base: dict[str, Any], workers: int
             continue
         r_half = _ripple(done[i])
         rows.append({"law": c["law"], "plant_model": c.get("plant_model", "file"), "rtol": base["rtol"],
-                     "ripple_p2p_rad_per_s": _ripple(c), "rtol_tight": _tenth(base["rtol"]),
+                     "ripple_p2p_rad_per_s": _ripple(c), "rtol_tight": tenth_tolerance(base["rtol"]),
                      "ripple_p2p_tight_rad_per_s": r_half,
                      "relative_change": (r_half - _ripple(c)) / _ripple(c),
                      # the peak torque of a model-based law is not converged in the tolerance:

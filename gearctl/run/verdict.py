@@ -50,9 +50,25 @@ from gearctl.run.stages import (
 if TYPE_CHECKING:
     from gearctl.run.pipeline import Run
 
-__all__ = ["DAMPING_RATIOS", "MAX_DT", "PLANT_MODELS", "SETTLING_S", "SPEEDUP", "STEADY_S",
-           "STIFFNESS_SCALES", "cell_step", "cell_task", "exceeds_limit", "fold_length",
-           "matrix_headline", "stage_verdict", "structures_first", "torque_limit"]
+__all__ = [
+    "DAMPING_RATIOS",
+    "MAX_DT",
+    "PLANT_MODELS",
+    "SETTLING_S",
+    "SPEEDUP",
+    "STEADY_S",
+    "STIFFNESS_SCALES",
+    "TIE_MARGIN",
+    "cell_step",
+    "cell_task",
+    "exceeds_limit",
+    "fold_length",
+    "matrix_headline",
+    "stage_verdict",
+    "structures_first",
+    "ties",
+    "torque_limit",
+]
 
 #: Plant stiffness models of the matrix (FE only when the stiffness stage included it).
 PLANT_MODELS = STIFFNESS_MODELS.live_names()  # every registered stiffness model (live view)
@@ -203,7 +219,11 @@ def stage_verdict(run: Run, geometry: GeometryResult, stiffness: StiffnessResult
                                  f"settling and a {steady:g} s steady window",
                                  run_up + settling, interrupted=interrupted, quick=run.quick)
     dts = sorted({t.config.integrator.dt for t in tasks})
-    if dts:
+    if tasks and cfg.integrator.method == "auto":
+        result.notes.append(f"Every cell by the adaptive Dormand-Prince 5(4) at rtol "
+                            f"{cfg.integrator.rtol:g} (a diverged cell is run again at a tenth of it "
+                            "to tell a physical divergence from a numerical one)")
+    elif dts:
         result.notes.append(f"RK4 step per cell from its fastest mode: {dts[0]:g} s to {dts[-1]:g} s")
         if cfg.integrator.method == "rk4":
             result.notes.append(f"{fold} RK4 steps per stored sample in every cell (one compiled loop "
@@ -218,6 +238,8 @@ def stage_verdict(run: Run, geometry: GeometryResult, stiffness: StiffnessResult
         result.notes.insert(0, "Quick mode: a reduced matrix on a short horizon -- a layout check, "
                             "not a result.")
     result.winners = winners(result)
+    result.tie_margin = TIE_MARGIN
+    result.ties = ties(result)
     result.headline = matrix_headline(result, not_applicable)
     if flagged:
         result.headline += (f" {flagged} cell(s) ask for a peak |T1| above the drive's torque limit "
@@ -286,6 +308,51 @@ def _values(xs: Any) -> str:
     return ", ".join(f"{x:g}" for x in xs)
 
 
+#: Relative gap in gear-speed ripple (p2p) below which the two smoothest laws that track *tie*
+#: [-]: no winner is declared for that condition. Why 2 %: it is what the integrator can decide.
+#: Against a DOPRI5 reference at rtol 1e-10, RK4 at the thesis' 1 us is off by up to 1.1 % in
+#: the ripple p2p (docs/simulation.md, the integrator study), and a verdict cell runs RK4 at its
+#: own stable step (up to MAX_DT); one condition of the default run (FE plant, zeta 0.12, scale
+#: 0.9) ranked baseline 1.0 % ahead of the gear law with RK4 and the gear law 0.44 % ahead with
+#: the adaptive integrator. A ranking inside such a gap is the integrator's, not the plant's.
+TIE_MARGIN = 0.02
+
+
+def ties(result: VerdictMatrixResult,
+         margin: float = TIE_MARGIN) -> dict[tuple[str, float, float], list[str]]:
+    """Conditions in which the smoothest law that tracks is within ``margin`` (relative, of its
+    ripple) of the next -> the laws within it, smoothest first (the same ranking as
+    :func:`winners`: tracking, finite ripple, within the torque limit)."""
+    groups: dict[tuple[str, float, float], list[VerdictCell]] = {}
+    for c in result.cells:
+        groups.setdefault(c.conditions, []).append(c)
+    out: dict[tuple[str, float, float], list[str]] = {}
+    for cond, cells in groups.items():
+        ranked = sorted((c for c in cells if c.tracks and math.isfinite(c.ripple)
+                         and not c.exceeds_torque_limit), key=lambda c: c.ripple)
+        if len(ranked) < 2:
+            continue
+        best = ranked[0].ripple
+        near = [c.controller for c in ranked if c.ripple - best <= margin * abs(best)]
+        if len(near) > 1:
+            out[cond] = near
+    return out
+
+
+def _tie_text(result: VerdictMatrixResult) -> str:
+    """'in N the smoothest laws are within 2 % (a tie: ...)' for the headline ('' without ties)."""
+    if not result.ties:
+        return ""
+    order = {law: i for i, law in enumerate(result.controllers)}
+    # the laws in the configured order, not by ripple: the sentence must not change with which
+    # side of the gap the integrator happened to put them
+    items = [f"{' = '.join(sorted(laws, key=lambda k: order.get(k, len(order))))} at {m}, "
+             f"zeta {z:g}, scale {s:g}" for (m, z, s), laws in sorted(result.ties.items())]
+    shown = "; ".join(items[:4]) + (f"; and {len(items) - 4} more" if len(items) > 4 else "")
+    return (f"; in {len(items)} the smoothest laws tie, their ripples within "
+            f"{result.tie_margin:.0%} of each other, below what the verdict can rank ({shown})")
+
+
 def matrix_headline(result: VerdictMatrixResult, not_applicable: dict[str, str] | None = None) -> str:
     """The headline sentence: the smoothest law that tracks, its conditions, how the cells split."""
     not_applicable = not_applicable or {}
@@ -302,15 +369,18 @@ def matrix_headline(result: VerdictMatrixResult, not_applicable: dict[str, str] 
     prefix = "Quick mode (a layout check, not a result): " if result.quick else ""
     if n == 0:
         return f"{prefix}No condition of the verdict matrix finished ({cond}).{na}"
-    laws = sorted((k for k in counts if k != "none"), key=lambda k: -counts[k])
+    laws = sorted((k for k in counts if k not in ("none", "tie")), key=lambda k: -counts[k])
     none = counts.get("none", 0)
+    tied = counts.get("tie", 0)
     split = ", ".join(f"the {k} law in {counts[k]}" for k in laws)
-    tail = f"; in {none} no law tracks" if none else ""
-    if len(laws) == 1 and not none:
+    tail = (f"; in {none} no law tracks" if none else "") + _tie_text(result)
+    if len(laws) == 1 and not none and not tied:
         text = (f"The {laws[0]} law is the smoothest law that tracks in all {n} conditions "
                 f"({cond}).")
-    elif not laws:
+    elif not laws and not tied:
         text = f"No law tracks in any of the {n} conditions ({cond})."
+    elif not laws:
+        text = f"No law wins any of the {n} conditions{tail} ({cond})."
     else:
         text = (f"No single law is smoothest: among the laws that track, the smoothest in the {n} "
                 f"conditions is {split}{tail} ({cond}).")

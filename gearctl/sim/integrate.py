@@ -688,14 +688,18 @@ _DP_B = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0)
 _DP_E = (71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)
 
 
-def dopri_attempt(F: Any, t: Any, z: Any, f0: Any, h: Any, n_err: int) -> tuple[list, Any, Any, Any]:
+def dopri_attempt(F: Any, t: Any, z: Any, f0: Any, h: Any, n_err: int,
+                  F_last: Any = None) -> tuple[list, Any, Any, Any]:
     """One Dormand-Prince 5(4) attempt of step ``h`` from ``(t, z)`` (symbolic, CasADi).
 
     ``F(t, z) -> (dz/dt, y)`` is the right-hand side with an output ``y``; ``f0`` is ``dz/dt`` at
-    ``(t, z)`` (FSAL). Returns the seven stage derivatives, ``y`` of the last stage, the
-    5th-order solution and the embedded error estimate of the first ``n_err`` components
-    (the quadrature states after them are not error-controlled). Shared by the continuous
-    integrator and the sampled loop (:mod:`gearctl.drive.adaptive`).
+    ``(t, z)`` (FSAL). ``F_last`` (default ``F``) evaluates the seventh stage, the FSAL stage
+    at ``t + h`` that the 5th-order solution does not use: a step that lands just past a jump in
+    time evaluates its stages on the jump's left side and this one on its right, so the next step
+    starts from the right-hand derivative. Returns the seven stage derivatives, ``y`` of the last
+    stage, the 5th-order solution and the embedded error estimate of the first ``n_err``
+    components (the quadrature states after them are not error-controlled). Shared by the
+    continuous integrator and the sampled loop (:mod:`gearctl.drive.adaptive`).
     """
     ks = [f0]
     ye_end = None
@@ -704,7 +708,7 @@ def dopri_attempt(F: Any, t: Any, z: Any, f0: Any, h: Any, n_err: int) -> tuple[
         for j, a in enumerate(_DP_A[i]):
             if a != 0.0:
                 zi = zi + h * a * ks[j]
-        ki, ye = F(t + _DP_C[i] * h, zi)
+        ki, ye = (F if i < 6 or F_last is None else F_last)(t + _DP_C[i] * h, zi)
         ks.append(ki)
         ye_end = ye
     z5 = z
@@ -730,6 +734,90 @@ def pi_step_factors(err: Any, err_prev: Any) -> tuple[Any, Any, Any]:
     fac = ca.fmin(5.0, ca.fmax(0.2, fac))
     fac_rej = ca.fmin(1.0, ca.fmax(0.2, 0.9 * err_c ** (-1 / 5)))
     return fac, fac_rej, err_c
+
+
+def stiffness_event_cap(plant: Any, z: Any, h: Any) -> Any:
+    """The step ``h`` capped so that it ends just past the next jump of the mesh stiffness in the
+    pinion's direction of motion (``Plant.stiffness_breaks``, angles modulo the stiffness period;
+    symbolic, CasADi). Both directions count: a pinion that runs backwards -- a weak speed loop
+    under a rising load does, case 2 from rest -- crosses the jumps backwards, and a step that
+    straddled them there collapsed the adaptive step size. Shared by the continuous integrator
+    and the sampled loop (:mod:`gearctl.drive.adaptive`)."""
+    import casadi as ca
+
+    breaks = tuple(getattr(plant, "stiffness_breaks", ()) or ())
+    P = float(getattr(plant, "stiffness_period", 0.0) or 0.0)
+    if not breaks or P <= 0:
+        return h
+    th1 = z[plant.index["theta1"]]
+    w1 = z[plant.index["omega1"]]
+    fwd = bwd = None
+    for b in breaks:
+        d = b - th1
+        d = d - P * ca.floor(d / P)                       # distance ahead, in [0, P)
+        ahead = ca.if_else(d < 1e-12 * P, d + P, d)       # just crossed forwards: the next
+        behind = P - d                                    # distance behind, in (0, P]
+        behind = ca.if_else(behind < 1e-12 * P, behind + P, behind)
+        fwd = ahead if fwd is None else ca.fmin(fwd, ahead)
+        bwd = behind if bwd is None else ca.fmin(bwd, behind)
+    speed = ca.fabs(w1)
+    dist = ca.if_else(w1 > 0, fwd, bwd)
+    h_event = ca.if_else(speed > 1e-6, dist / ca.fmax(speed, 1e-6) * (1 + 1e-9) + 1e-13, h)
+    return ca.fmin(h, h_event)
+
+
+#: Time breaks listed one by one (a reference's breakpoints, a non-uniform load table) up to this
+#: many; beyond it a table's knots are not events (its steps are then error-controlled only).
+MAX_LISTED_BREAKS = 64
+
+
+def time_breaks(loop: ClosedLoop) -> tuple[tuple[float, ...], tuple[float, float, int] | None]:
+    """The closed loop's known jumps in time: a listed tuple (the reference's breakpoints, a short
+    load table's knots) and a uniform series ``(t0, spacing, n)`` of times ``t0 + k*spacing``,
+    ``k = 1 .. n - 1`` (a held load's value changes, a uniform table's knots) or None."""
+    listed: list[float] = []
+    series = None
+    load = loop.load
+    runtime_load = loop.runtime is not None and bool(getattr(loop.runtime, "load_mean", None))
+    if not runtime_load and load.kind in ("held", "table") and len(load.values) > 1:
+        tt = np.asarray(load.times, dtype=float)
+        if load.kind == "held":
+            series = (float(tt[0]), float(load.hold), int(tt.size))
+        else:
+            dts = np.diff(tt)
+            if np.allclose(dts, dts[0], rtol=1e-9, atol=0.0):
+                series = (float(tt[0]), float(dts[0]), int(tt.size))
+                listed.append(float(tt[0]))
+            elif tt.size <= MAX_LISTED_BREAKS:
+                listed.extend(float(x) for x in tt)
+    prof = getattr(loop.reference, "profile", None)
+    knots = tuple(float(x) for x in getattr(prof, "times", ()) or ())
+    if 0 < len(knots) <= MAX_LISTED_BREAKS:
+        listed.extend(knots)
+    listed = sorted({x for x in listed if x > 0.0})
+    return tuple(listed), series
+
+
+def next_time_break(loop: ClosedLoop, t: Any) -> Any:
+    """The first of :func:`time_breaks` later than ``t`` by more than a relative 1e-12 (symbolic,
+    CasADi), or a time beyond any horizon when none is left; None when the loop has none."""
+    import casadi as ca
+
+    listed, series = time_breaks(loop)
+    if not listed and series is None:
+        return None
+    far = 1e30
+    out = None
+    eps = 1e-12 * ca.fmax(1.0, ca.fabs(t))
+    for b in listed:
+        cand = ca.if_else(b - t > eps, b, far)
+        out = cand if out is None else ca.fmin(out, cand)
+    if series is not None:
+        t0, dt, n = series
+        k = ca.fmax(ca.floor((t + eps - t0) / dt) + 1, 1.0)
+        cand = ca.if_else(k <= n - 1, t0 + k * dt, far)
+        out = cand if out is None else ca.fmin(out, cand)
+    return out
 
 
 def _hermite(t0, t1, x0, x1, f0, f1, tq):
@@ -767,27 +855,25 @@ def _dopri_attempts_function(loop: ClosedLoop, n_attempts: int) -> Any:
     h_prop = h  # the step the controller proposed (before the end/event caps)
     f0 = s[4 + nz:]
     h = ca.fmin(h, ca.fmax(t_end - t, 0.0))
-    plant = loop.plant
-    if plant.stiffness_breaks and plant.stiffness_period > 0:
-        P = plant.stiffness_period
-        th1 = z[plant.index["theta1"]]
-        w1 = z[plant.index["omega1"]]
-        dists = []
-        for b in plant.stiffness_breaks:
-            d = b - th1
-            d = d - P * ca.floor(d / P)
-            dists.append(ca.if_else(d < 1e-12 * P, d + P, d))
-        dmin = dists[0]
-        for d in dists[1:]:
-            dmin = ca.fmin(dmin, d)
-        h_event = ca.if_else(w1 > 1e-6, dmin / ca.fmax(w1, 1e-6) * (1 + 1e-9) + 1e-13, h)
-        h = ca.fmin(h, h_event)
+    h = stiffness_event_cap(loop.plant, z, h)
+    t_next = next_time_break(loop, t)
+    if t_next is not None:
+        # land just past the next jump in time (a held load's step, a reference breakpoint):
+        # stages 2-6 see its left side, the FSAL stage its right side (dopri_attempt's F_last)
+        eps = 1e-12 * ca.fmax(1.0, ca.fabs(t_next))
+        h = ca.fmin(h, t_next + eps - t)
+        t_left = t_next - eps
 
     def F(tt: Any, zz: Any) -> tuple[Any, Any]:
+        xa_dot, ye, yi = stat(tt if t_next is None else ca.fmin(tt, t_left), zz[:na])
+        return ca.vertcat(xa_dot, yi), ye
+
+    def F_last(tt: Any, zz: Any) -> tuple[Any, Any]:
         xa_dot, ye, yi = stat(tt, zz[:na])
         return ca.vertcat(xa_dot, yi), ye
 
-    ks, ye_end, z5, err_vec = dopri_attempt(F, t, z, f0, h, na)
+    ks, ye_end, z5, err_vec = dopri_attempt(F, t, z, f0, h, na,
+                                            None if t_next is None else F_last)
     tol = rtol * scale
     err = ca.sqrt(ca.sumsqr(err_vec / tol) / na)
     ok = err <= 1.0
@@ -914,7 +1000,7 @@ class _AutoBinner:
 
 def _integrate_auto(loop: ClosedLoop, t_end: float, rtol: float, output_rate: float,
                     max_te: float, max_speed: float, desc: str, max_samples: int,
-                    store_factor: int = 1, n_attempts: int = 2000,
+                    store_factor: int = 1, n_attempts: int = 8000,
                     h_max: float = 1e-4) -> IntegrationOutput:
     key = ("dopri_stats", n_attempts)
     t0c = _time.perf_counter()

@@ -676,13 +676,40 @@ class SimulationResult:
         return save_simulation_figures(self, directory, fmt=fmt)
 
 
+def _deflates(value: np.ndarray) -> bool:
+    """Whether deflating ``value`` is worth its CPU: a 64 KiB sample from its middle shrinks to
+    under 60 %. A smooth or piecewise-constant signal does (the time, the reference, a held
+    load: 3-50x); a vibrating float64 signal does not (its mantissas are noise: 1.05-1.4x)."""
+    import zlib
+
+    a = np.ascontiguousarray(value).reshape(-1)
+    if a.nbytes <= 65536:
+        return True
+    n = max(1, 65536 // max(a.itemsize, 1))
+    mid = a[max(0, a.size // 2 - n // 2):][:n]
+    b = mid.tobytes()
+    return len(zlib.compress(b, 1)) < 0.6 * len(b)
+
+
 def _write_npz(fh: Any, arrays: dict[str, Any]) -> None:
-    """An ``.npz`` (``numpy.load`` reads it) deflated at level 1: measured on a 4 s gear-law run,
-    0.38 s CPU and 12.5 MB against ``numpy.savez_compressed``'s 1.09 s and 12.3 MB (level 6) and
-    ``numpy.savez``'s 17.7 MB; a 20 s row of ``gearctl run`` took ~10 s CPU to compress before."""
+    """An ``.npz`` (``numpy.load`` reads it) whose members are deflated at level 1 where that pays
+    (:func:`_deflates`) and stored otherwise. Measured on a 20 s row of ``gearctl run`` (49
+    arrays, 117.6 MB raw): deflating every member took ~2.5 s of CPU for 75 MB (11 rows: ~28 s,
+    the largest single cost of a warm run); deflating only the members that shrink below 60 %
+    keeps most of the saving on the compressible ones at a small fraction of the CPU. (Before
+    that: level 1 against ``numpy.savez_compressed``'s level 6, 0.38 s against 1.09 s of CPU on a
+    4 s gear-law run, for 12.5 against 12.3 MB.)"""
     import zipfile
 
     with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
         for name, value in arrays.items():
-            with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+            arr = np.asanyarray(value)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED if _deflates(arr) else zipfile.ZIP_STORED
+            try:  # a ZipInfo carries its own level (default 6): 'compress_level' from Python 3.13
+                info.compress_level = 1
+            except AttributeError:
+                info._compresslevel = 1
+            info.external_attr = 0o600 << 16
+            with zf.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, arr, allow_pickle=False)

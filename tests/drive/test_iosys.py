@@ -23,7 +23,7 @@ def test_interconnect_reproduces_the_compiled_loop(law):
 
     t_end = 0.002
     loop = build_loop(smooth_start_config(law, t_end))
-    ref = integrate(loop, t_end=t_end, dt=1e-6, output_rate=2000)
+    ref = integrate(loop, t_end=t_end, dt=1e-6, output_rate=2000, method="rk4")
     sys = closed_loop_iosys(loop)
     assert sys.ninputs == 0 and sys.nstates == loop.n_states  # plant (+ the law's integrator)
     resp = ct.input_output_response(sys, ref.t, 0, X0=loop.x0, solve_ivp_method="DOP853",

@@ -46,7 +46,7 @@ def test_auto_agrees_with_the_rk4_sampled_loop():
     instants and in the full-rate statistics, with ~20x fewer steps."""
     cfg = smooth_start_config("pinion", 0.006, output_rate=10000, load_knowledge="nominal")
     o = DriveOptions(1e-4, 1, torque_limit=30.0, current_bandwidth=2000.0)
-    a = simulate_sampled(cfg, o, dt=1e-6)
+    a = simulate_sampled(cfg, o, dt=1e-6, method="rk4")
     b = simulate_sampled(cfg, o, method="auto", rtol=1e-10)
     ra, rb = a.result, b.result
     assert ra.t.size == rb.t.size and np.allclose(ra.t, rb.t, rtol=0, atol=1e-12)

@@ -155,7 +155,7 @@ def test_cli_simulate_helical(capsys):
     from gearctl.cli import main
 
     rc = main(["simulate", "--helix-angle", "15deg", "--plant-model", "energy", "--t-end", "0.02",
-               "--dt", "5us", "--json", "-q"])
+               "--dt", "5us", "--integrator", "rk4", "--json", "-q"])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert out["steps"] == 4000 and math.isfinite(out["gear_speed_ripple_p2p_rad_per_s"])

@@ -98,12 +98,12 @@ def test_one_stage_train_loop_equals_the_pair_loop(train_law, pair_law, rel):
     train = drivetrain_from_pair(pair, curve, load=20.0)
     t_end, dt = 0.04, 5e-6
     sc = TrainScenario(train, train_law, case=1, load_knowledge="nominal", t_end=t_end, dt=dt,
-                       settling=0.0, output_rate=20e3)
+                       settling=0.0, output_rate=20e3, method="rk4")
     mt = simulate_train_case(sc)
     spec = "harmonics:10" if pair_law == "gear" else "full"
     res = simulate(scenario(1, pair_law, spec, plant_stiffness=curve, load_knowledge="nominal",
                             t_end=t_end, dt=dt, damping_ratio=0.07, output_rate=20e3,
-                            settling=0.0))
+                            settling=0.0, method="rk4"))
     res.info["steady_start_s"] = mt["steady_start_s"]
     mp = res.metrics()
     for key in ("te_steady_mean_rad", "peak_input_torque_N_m", "rms_input_torque_N_m",

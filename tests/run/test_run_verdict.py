@@ -79,6 +79,8 @@ def _result(cells, **kw):
                             sorted({c.stiffness_scale for c in cells}),
                             sorted({c.controller for c in cells}), run_up="run-up 4x faster", **kw)
     r.winners = verdict.winners(r)
+    r.tie_margin = verdict.TIE_MARGIN
+    r.ties = verdict.ties(r)
     r.headline = verdict.matrix_headline(r)
     return r
 
@@ -99,6 +101,35 @@ def test_headline_names_one_winner_only_when_it_wins_everywhere():
     assert split.headline.startswith("No single law is smoothest")
     assert "the gear law in 1" in split.headline and "the baseline law in 1" in split.headline
     assert split.win_counts() == {"gear": 1, "baseline": 1}
+
+
+def test_laws_within_the_tie_margin_tie_and_the_headline_survives_the_integrator():
+    """The condition of the default run whose ranking flipped with the integrator (FE plant,
+    zeta 0.12, scale 0.9; ripple p2p [rad/s] of baseline and gear law): RK4 at the cell's step put
+    the baseline 1.0 % ahead, the adaptive integrator the gear law 0.44 % ahead. Both are a tie
+    at the 2 % margin, so the counts and the sentence are the same; a clear win elsewhere stays."""
+    clear = [_cell("iso6336", 0.07, "baseline", 0.020), _cell("iso6336", 0.07, "gear", 0.030)]
+    lost = _cell("fe", 0.12, "pinion", 0.204, metrics=LOST)
+    rk4 = _result([*clear, _cell("fe", 0.12, "baseline", 0.02414020778),
+                   _cell("fe", 0.12, "gear", 0.02439415700), lost])
+    auto = _result([*clear, _cell("fe", 0.12, "baseline", 0.02397124312),
+                    _cell("fe", 0.12, "gear", 0.02386980835), lost])
+    assert rk4.winners[("fe", 0.12, 1.0)] == "baseline" and auto.winners[("fe", 0.12, 1.0)] == "gear"
+    assert rk4.ties == {("fe", 0.12, 1.0): ["baseline", "gear"]}
+    assert auto.ties == {("fe", 0.12, 1.0): ["gear", "baseline"]}
+    for r in (rk4, auto):
+        assert r.win_counts() == {"baseline": 1, "tie": 1}
+        assert "in 1 the smoothest laws tie" in r.headline
+        assert "baseline = gear at fe, zeta 0.12" in r.headline
+        assert "the baseline law in 1" in r.headline and "the gear law" not in r.headline
+    assert rk4.headline == auto.headline
+    # just outside the margin: a win
+    wide = _result([_cell("fe", 0.12, "baseline", 0.0200), _cell("fe", 0.12, "gear", 0.0200 * 1.0201)])
+    assert wide.ties == {} and wide.win_counts() == {"baseline": 1}
+    inside = _result([_cell("fe", 0.12, "baseline", 0.0200), _cell("fe", 0.12, "gear", 0.0200 * 1.0199)])
+    assert inside.win_counts() == {"tie": 1} and inside.headline.startswith("No law wins any of the 1")
+    summary = inside.summary()
+    assert summary["winners"][0]["tied_laws"] == ["baseline", "gear"] and summary["tie_margin"] == 0.02
 
 
 def test_a_smoother_law_that_does_not_track_is_never_the_winner():
@@ -134,12 +165,18 @@ def test_cell_step_covers_the_gear_law_internal_mode(default_pair):
 def test_divergence_classified_physical_or_numerical_by_halving_the_step(default_pair):
     """The gear law with a 10 % stiffness over-estimate at zeta = 0.12 on the energy plant diverges
     at the same time with half the step (physical); the same law at zeta = 0.07 with a 10 us step,
-    beyond RK4's stability limit for its -k/c mode, runs on with 5 us (numerical)."""
+    beyond RK4's stability limit for its -k/c mode, runs on with 5 us (numerical). The adaptive
+    integrator's check runs at a tenth of its tolerance and finds the first one physical too."""
     from gearctl.stiffness import mesh_stiffness
 
     cfg = RunConfig()
     cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, cache=False))
     curve = mesh_stiffness(default_pair, "energy", n_points=120)
+    auto = run_task(verdict.cell_task(replace_integrator(cfg, t_end=0.1, method="auto"), default_pair,
+                                      "energy", curve, 0.12, 1.1, "gear"))
+    assert auto.status == "diverged"
+    assert auto.diagnosis.startswith("diverged (physical: with a tenth of the tolerance, rtol 1e-07")
+    cfg = replace_integrator(cfg, method="rk4")
     phys = run_task(verdict.cell_task(replace_integrator(cfg, t_end=0.1), default_pair, "energy", curve,
                                       0.12, 1.1, "gear"))
     assert phys.status == "diverged" and phys.diagnosis.startswith("diverged (physical")

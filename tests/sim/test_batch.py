@@ -17,7 +17,7 @@ from gearctl.sim.shared import build_shared_loop, loop_for
 
 def _cfg(**kw):
     base = {"case": 1, "controller": "gear", "plant_model": "energy", "t_end": 0.1, "dt": 1e-5,
-            "output_rate": 2000.0}
+            "output_rate": 2000.0, "method": "rk4"}
     return scenario(**{**base, **kw})
 
 

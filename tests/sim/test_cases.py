@@ -114,7 +114,7 @@ def test_random_load_inside_compiled_code_matches_the_table():
 
 
 def test_summary_outputs_and_files(tmp_path):
-    res = simulate(case=2, controller="baseline", t_end=0.05, dt=1e-5)
+    res = simulate(case=2, controller="baseline", t_end=0.05, dt=1e-5, integrator="rk4")
     s = res.summary()
     for key in ("final_pinion_speed_rad_per_s", "te_at_1s_rad", "te_at_10s_rad", "te_at_15s_rad",
                 "te_steady_p2p_rad", "gear_speed_ripple_p2p_rad_per_s", "gear_speed_ripple_rms_rad_per_s",
@@ -133,8 +133,10 @@ def test_summary_outputs_and_files(tmp_path):
             np.testing.assert_array_equal(data[name], value)
     import zipfile
 
-    with zipfile.ZipFile(path) as zf:  # deflated (level 1: docs in sim.result._write_npz)
-        assert {i.compress_type for i in zf.infolist()} == {zipfile.ZIP_DEFLATED}
+    with zipfile.ZipFile(path) as zf:  # deflated where it pays (sim.result._write_npz), else stored
+        kinds = {i.filename: i.compress_type for i in zf.infolist()}
+        assert kinds["t.npy"] == kinds["load.npy"] == kinds["summary_json.npy"] == zipfile.ZIP_DEFLATED
+        assert set(kinds.values()) <= {zipfile.ZIP_DEFLATED, zipfile.ZIP_STORED}
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
     fig = res.plot()
     assert len(fig.axes) >= 8
@@ -143,13 +145,13 @@ def test_summary_outputs_and_files(tmp_path):
 
 def test_divergence_through_simulate_names_the_time():
     with pytest.raises(DivergenceError, match="diverged at t =") as info:
-        simulate(case=1, controller="pinion", t_end=0.2, dt=4e-4, initial="unloaded")
+        simulate(case=1, controller="pinion", t_end=0.2, dt=4e-4, initial="unloaded", integrator="rk4")
     assert info.value.partial.t[-1] < info.value.time
 
 
 def test_auto_integrator_on_the_piecewise_plant():
     kw = dict(case=1, controller="pinion", t_end=0.2)
-    rk = simulate(dt=1e-6, **kw)
+    rk = simulate(dt=1e-6, integrator="rk4", **kw)
     au = simulate(integrator="auto", rtol=1e-6, **kw)
     assert au.info["steps"] < rk.info["steps"] / 3
     assert np.max(np.abs(au.te - rk.te)) < 0.02 * np.ptp(rk.te[rk.t > 0.1])
@@ -169,7 +171,8 @@ def test_comparison_table_and_validation():
 
 
 def test_cli_json(capsys):
-    status = main(["simulate", "--t-end", "0.02", "--dt", "1e-5", "--controller", "baseline", "--json"])
+    status = main(["simulate", "--t-end", "0.02", "--dt", "1e-5", "--integrator", "rk4", "--controller",
+                   "baseline", "--json"])
     assert status == 0
     out = json.loads(capsys.readouterr().out)
     assert out["steps"] == 2000
@@ -223,5 +226,5 @@ def test_cli_refuses_absurd_settings(capsys, argv, flag):
 
 def test_rk4_step_may_exceed_nothing_but_the_horizon():
     with pytest.raises(InputError, match="'dt'"):
-        scenario(t_end=1e-4, dt=1e-3)
+        scenario(t_end=1e-4, dt=1e-3, method="rk4")
     assert scenario(t_end=1e-4, dt=1e-3, method="auto").dt == 1e-3  # the adaptive one ignores dt
