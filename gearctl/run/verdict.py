@@ -16,9 +16,10 @@ with a ``[drive] torque_limit``, do not ask for a larger peak |T1| (such cells a
 
 Horizon: the reference profile runs :data:`SPEEDUP` times faster (same final speed, 4x the
 acceleration: 400 rad/s at 0.75 s instead of 3 s), then :data:`SETTLING_S` of settling and a
-:data:`STEADY_S` steady window: 2.25 s per cell instead of 20 s. The RK4 step of each cell is
-the smaller of :data:`MAX_DT` and ``RK4_STEP_FACTOR / |lambda|`` for the cell's fastest mode
-(the mesh mode at the stiffest angle, and the gear law's -k/c internal mode, which grows as the
+:data:`STEADY_S` steady window: 2.25 s per cell instead of 20 s. Each cell runs the run's
+integrator (the adaptive one by default); with RK4 the step of each cell is the smallest of the
+run's ``integrator.dt``, :data:`MAX_DT` and ``RK4_STEP_FACTOR / |lambda|`` for the cell's fastest
+mode (the mesh mode at the stiffest angle, and the gear law's -k/c internal mode, which grows as the
 damping ratio falls). A model outside its domain (``ModelNotApplicable``) is a ``not applicable``
 cell. The cells run in parallel (:func:`gearctl._pool.run_tasks`) and are cached.
 
@@ -183,7 +184,11 @@ def stage_verdict(run: Run, geometry: GeometryResult, stiffness: StiffnessResult
     settling, steady = (QUICK_SETTLING_S, QUICK_STEADY_S) if run.quick else (SETTLING_S, STEADY_S)
     run_up = float(max(cfg.reference.times)) / SPEEDUP
     t_end = run_up + settling + steady
-    max_dt = max(MAX_DT, cfg.simulation.quick_dt) if run.quick else MAX_DT
+    # RK4: never coarser than the run's own step (the thesis' 1 us by default). At the cells'
+    # stable steps alone (up to MAX_DT) the gear law's ripple p2p came out up to 3.8 % high on the
+    # FE plant (0.02521 vs 0.02428 rad/s at zeta 0.12, scale 1.1, against the adaptive integrator,
+    # itself within 1.4e-3 of a tight reference): more than the verdict's tie margin
+    max_dt = max(MAX_DT, cfg.simulation.quick_dt) if run.quick else min(MAX_DT, cfg.integrator.dt)
     base = replace_integrator(cfg, t_end=t_end, output_rate=storage_rate(cfg, pair))
     cells: list[VerdictCell] = []
     tasks: list[SimTask] = []

@@ -104,10 +104,11 @@ def test_headline_names_one_winner_only_when_it_wins_everywhere():
 
 
 def test_laws_within_the_tie_margin_tie_and_the_headline_survives_the_integrator():
-    """The condition of the default run whose ranking flipped with the integrator (FE plant,
-    zeta 0.12, scale 0.9; ripple p2p [rad/s] of baseline and gear law): RK4 at the cell's step put
-    the baseline 1.0 % ahead, the adaptive integrator the gear law 0.44 % ahead. Both are a tie
-    at the 2 % margin, so the counts and the sentence are the same; a clear win elsewhere stays."""
+    """The condition of the default run whose winner flipped with the integrator (FE plant,
+    zeta 0.12, scale 0.9; ripple p2p [rad/s] of baseline and gear law): RK4 at the cell's former
+    stable step put the baseline 1.0 % ahead, the adaptive integrator the gear law 0.44 % ahead.
+    Both are a tie at the 2 % margin, so these counts and sentences are the same; a clear win
+    elsewhere stays (docs/running.md, Ties: what the margin does and does not guarantee)."""
     clear = [_cell("iso6336", 0.07, "baseline", 0.020), _cell("iso6336", 0.07, "gear", 0.030)]
     lost = _cell("fe", 0.12, "pinion", 0.204, metrics=LOST)
     rk4 = _result([*clear, _cell("fe", 0.12, "baseline", 0.02414020778),
