@@ -40,6 +40,7 @@ def main() -> None:
     t_end, dt = ("0.05s", "1e-5s") if args.quick else ("4s", "2e-6s")
     t_end = args.t_end or t_end
     base = apply_overrides(RunConfig(), {"integrator.t_end": t_end, "integrator.dt": dt,
+                                         "integrator.method": "rk4",  # the batched path is RK4's
                                          "integrator.output_rate": "1kHz", "simulation.cases": "1",
                                          "controller.laws": "gear"})
     axes = ["controller.stiffness_scale=0.9:1.1:8", "load.torque=18,20,22,24"]

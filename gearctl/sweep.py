@@ -415,6 +415,13 @@ def _batched_outcomes(todo: list[tuple], metric: Any, ex: Batched) -> Iterable[t
 
     if metric != "simulate":
         raise InputError(f"the batched executor runs the 'simulate' metric only (got {metric!r})")
+    adaptive = sum(cfg.integrator.method != "rk4" for (_, _, _, cfg) in todo)
+    if adaptive:
+        from gearctl._progress import say
+
+        say(f"sweep: the batched executor batches RK4 scenarios only; {adaptive} point(s) with "
+            "integrator.method 'auto' (the default) run one after another in this process -- use "
+            "--executor processes for them, or integrator.method = 'rk4'")
     for b0 in range(0, len(todo), ex.batch):
         tasks = todo[b0:b0 + ex.batch]
         start = time.perf_counter()

@@ -373,7 +373,7 @@ def test_dask_scheduler_without_workers_gives_up(tmp_path, monkeypatch, capsys):
     assert sw.read_results(tmp_path / "results.csv") == []
 
 
-def test_batched_executor_gives_the_rows_of_the_serial_one(tmp_path):
+def test_batched_executor_gives_the_rows_of_the_serial_one(tmp_path, capsys, monkeypatch):
     """Four points (load x stiffness scale, one structure) batched in one compiled call: the same
     metric rows as the serial executor (tests/sim/test_batch.py: a diverging run fails alone)."""
     from gearctl.config import RunConfig, apply_overrides
@@ -395,6 +395,16 @@ def test_batched_executor_gives_the_rows_of_the_serial_one(tmp_path):
     assert tables["batched"].n_failed == 0 and len(tables["batched"].rows) == 4
     assert [r[key] for r in tables["batched"].rows] == [r[key] for r in tables["serial"].rows]
     assert len({r[key] for r in tables["batched"].rows}) == 4  # four different runs
+    # the default integrator (adaptive) is not batched: the points run one by one, and it says so
+    auto = apply_overrides(base, {"integrator.method": "auto"})
+    monkeypatch.setenv("GEARCTL_QUIET", "0")
+    ex, close = make_executor("batched", workers=1)
+    try:
+        one = run_sweep(auto, ["load.torque=18"], executor=ex, out_dir=tmp_path / "auto")
+    finally:
+        close()
+    assert one.n_failed == 0 and len(one.rows) == 1
+    assert "batches RK4 scenarios only; 1 point(s)" in capsys.readouterr().err
     with pytest.raises(InputError, match="'simulate' metric only"):
         run_sweep(base, axes, metric="stiffness", executor=sw.Batched(), out_dir=tmp_path / "stiff")
     assert not (tmp_path / "stiff").exists()  # refused before anything is written
