@@ -30,8 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from gearctl.registry import LAWS, PLANTS, STIFFNESS_MODELS
     p = subparsers.add_parser(
         "simulate", help="closed-loop simulation of a load case (thesis chapter 7)",
-        description="Simulate the gear pair under a controller: RK4 (the thesis' ode4) as compiled "
-        "code, or an adaptive compiled Dormand-Prince ('auto'). Prints the headline metrics; "
+        description="Simulate the gear pair under a controller: an adaptive compiled "
+        "Dormand-Prince ('auto', the default) or RK4 (the thesis' ode4) as compiled code. Prints "
+        "the headline metrics; "
         "--out DIR writes result.npz, the thesis' figures and summary.json. Here --case is the "
         "load case; --design NAME picks a built-in gear pair.", conflict_handler="resolve")
     add_pair_arguments(p)
@@ -68,7 +69,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="mesh damping ratio zeta of plant and controller models, in [0, 1) [-] "
                    f"(default {defaults.DAMPING_RATIO:g}, an assumption)")
     p.add_argument("--integrator", choices=("rk4", "auto"), default=defaults.METHOD,
-                   help=f"fixed-step RK4 or adaptive compiled DOPRI5 (default {defaults.METHOD})")
+                   help="compiled adaptive DOPRI5 ('auto': steps end at the stiffness and load "
+                   "jumps; more accurate and faster, docs/simulation.md) or fixed-step RK4 (the "
+                   f"thesis' ode4, step --dt) (default {defaults.METHOD})")
     p.add_argument("--dt", type=Quantity("time", "--dt"), default=defaults.DT,
                    help=unit_help("time", f"RK4 step (default {defaults.DT:g} s)"))
     p.add_argument("--rtol", type=float, default=defaults.RTOL,

@@ -8,9 +8,9 @@ Every default comes from :mod:`gearctl.defaults`, the one set the CLI, the confi
 ``gearctl run`` read too (tests/test_defaults.py): the default pair (m 4 mm, 23/46 teeth), the
 output-shaft law (``CONTROLLER``), the controller knowing the nominal load (``LOAD_KNOWLEDGE``),
 the plant's true stiffness from ``PLANT_MODEL`` (the exact piecewise curve), the 2-DOF plant,
-``T_END`` = 20 s from rest, RK4 (``METHOD``) at ``DT`` = 1e-6 s, ``RTOL`` for the adaptive
-integrator, mesh damping ratio ``DAMPING_RATIO`` = 0.07, PI gains Kp = 40, Ki = 4, and a storage
-rate that resolves the mesh frequency (``output_rate=None``: :func:`gearctl.defaults.default_output_rate`
+``T_END`` = 20 s from rest, the adaptive integrator (``METHOD`` = 'auto') at ``RTOL`` = 1e-6
+(RK4 at ``DT`` = 1e-6 s with ``method='rk4'``), mesh damping ratio ``DAMPING_RATIO`` = 0.07,
+PI gains Kp = 40, Ki = 4, and a storage rate that resolves the mesh frequency (``output_rate=None``: :func:`gearctl.defaults.default_output_rate`
 of the pinion's teeth and the top reference speed, chosen by the integrator). The controller
 knows the plant's stiffness model unless ``controller_model`` says otherwise.
 """
