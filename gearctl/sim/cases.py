@@ -11,8 +11,9 @@ the plant's true stiffness from ``PLANT_MODEL`` (the exact piecewise curve), the
 ``T_END`` = 20 s from rest, the adaptive integrator (``METHOD`` = 'auto') at ``RTOL`` = 1e-6
 (RK4 at ``DT`` = 1e-6 s with ``method='rk4'``), mesh damping ratio ``DAMPING_RATIO`` = 0.07,
 PI gains Kp = 40, Ki = 4, and a storage rate that resolves the mesh frequency
-(``output_rate=None``: :func:`gearctl.defaults.default_output_rate` of the pinion's teeth and the top reference speed, chosen by the integrator). The controller
-knows the plant's stiffness model unless ``controller_model`` says otherwise.
+(``output_rate=None``: :func:`gearctl.defaults.default_output_rate` of the pinion's teeth and
+the top reference speed, chosen by the integrator). The controller knows the plant's stiffness
+model unless ``controller_model`` says otherwise.
 """
 
 from __future__ import annotations
