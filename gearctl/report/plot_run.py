@@ -314,9 +314,9 @@ def plot_verdict_matrix(verdict: Any, fig: Any = None) -> Any:
                 dark = bool(math.isfinite(grid[i, j]) and norm(grid[i, j]) < 0.6)
                 a.text(j, i, text, ha="center", va="center", fontsize=10, color="w" if dark else "k")
                 tied = getattr(verdict, "ties", {}).get((p, z, s), [])
-                if law in tied:
-                    a.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, lw=2.2, ec="k",
-                                              ls="--"))
+                if law in tied:  # inset, so that a neighbour's frame does not hide the dashes
+                    a.add_patch(plt.Rectangle((j - 0.4, i - 0.4), 0.8, 0.8, fill=False, lw=1.8,
+                                              ec="w" if dark else "k", ls=(0, (3, 2))))
                 elif verdict.winners.get((p, z, s)) == law:
                     a.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, lw=2.2, ec="k"))
         im = a.imshow(np.ma.masked_invalid(grid), cmap=cmap, norm=norm, aspect="auto")
@@ -328,7 +328,10 @@ def plot_verdict_matrix(verdict: Any, fig: Any = None) -> Any:
     if im is not None:
         label = "ripple p2p [rad/s]" + (" (log colour)" if log else "")
         fig.colorbar(im, ax=list(axes), label=label, shrink=0.9)
-    fig.suptitle("Verdict matrix (case 1): frame = smoothest law that tracks; grey = no value", fontsize=11)
+    tie = getattr(verdict, "tie_margin", 0.0)
+    fig.suptitle("Verdict matrix (case 1): frame = smoothest law that tracks"
+                 + (f"; dashed = a tie (within {tie:.0%})" if getattr(verdict, "ties", None) else "")
+                 + "; grey = no value", fontsize=11)
     return fig
 
 
