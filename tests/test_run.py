@@ -252,6 +252,13 @@ def test_headline_ranks_only_laws_that_track():
     assert "'gear'" in verdict[0] and "baseline: does not track" in verdict[0]
     assert "pinion: diverged" in verdict[0]
     assert verdict[1].startswith("Case 2: no law tracks")
+    # the default run's case 1: the gear law with the recommended gains 1.0 % behind the gear law
+    near = [SimulationRow(1, "gear", "gear", metrics={**ok, key: 0.02412}),
+            SimulationRow(1, "gear, K 1.5e+06", "gear", metrics={**ok, key: 0.02436}),
+            SimulationRow(1, "baseline", "baseline", metrics={**ok, key: 0.02970})]
+    best, verdict = stages.headline(near, (1,))
+    assert best == {1: "gear"}
+    assert "'gear, K 1.5e+06' within 2% of it: a tie" in verdict[0] and "'baseline' within" not in verdict[0]
 
 
 def test_step_checked_against_the_fastest_internal_mode():

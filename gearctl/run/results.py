@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = [
-    "ROW_STATUSES", "STAGE_STATUSES", "TRACK_POSITION_TOL_RAD", "TRACK_SPEED_TOL_RAD_PER_S",
+    "ROW_STATUSES", "STAGE_STATUSES", "TIE_MARGIN", "TRACK_POSITION_TOL_RAD", "TRACK_SPEED_TOL_RAD_PER_S",
     "DesignEntry", "DesignResult", "DriveRow", "DriveStageResult", "GeometryResult",
     "HarmonicsResult", "HarmonicsRow",
     "NormalFormOutput", "NormalFormResult", "RunResults", "SimulationRow", "SimulationStageResult",
@@ -159,6 +159,18 @@ class GeometryResult:
     def summary(self) -> dict[str, Any]:
         """JSON-able form (``geometry.json``)."""
         return dict(self.summary_data)
+
+
+#: Relative gap in gear-speed ripple (p2p) below which the two smoothest laws that track *tie*
+#: [-]: no winner is declared for that condition (:func:`gearctl.run.verdict.ties`), and the per-case
+#: sentences of the simulation stage say so. Why 2 %: one condition of the default run (FE plant,
+#: zeta 0.12, scale 0.9) ranked the baseline 1.0 % ahead of the gear law with RK4 at the cells'
+#: former stable step and the gear law 0.44 % ahead with the adaptive integrator; the adaptive
+#: integrator is within 1.4e-3 of a tight reference in every headline metric measured, RK4 at
+#: 1 us within 1.1 % (docs/simulation.md, the integrator study) and within 1.6 % of the adaptive
+#: ripple over the 81 verdict cells: together under 2 %, so no law wins under one integrator and
+#: loses under the other (docs/running.md, Ties).
+TIE_MARGIN = 0.02
 
 
 @dataclass

@@ -17,6 +17,7 @@ import numpy as np
 
 from gearctl.errors import GearctlError, ModelNotApplicable
 from gearctl.run.results import (
+    TIE_MARGIN,
     DesignEntry,
     DesignResult,
     DriveRow,
@@ -501,9 +502,14 @@ def headline(rows: list[SimulationRow], cases: Any) -> tuple[dict[int, str], lis
         best[case] = w.label
         ratio = ", ".join(f"{o.label} {o.metrics[HEADLINE_KEY] / w.metrics[HEADLINE_KEY]:.3g}x"
                           for o in ranked[1:] if w.metrics[HEADLINE_KEY] > 0)
+        best_ripple = w.metrics[HEADLINE_KEY]
+        tied = [f"'{o.label}'" for o in ranked[1:]
+                if o.metrics[HEADLINE_KEY] - best_ripple <= TIE_MARGIN * abs(best_ripple)]
         verdict.append(f"Case {case}: among the laws that track, the smoothest output shaft comes from "
                        f"'{w.label}': gear-speed ripple {w.metrics[HEADLINE_KEY]:.3g} rad/s peak-to-peak"
                        + (f" (others: {ratio} of it)" if ratio else "")
+                       + (f"; {', '.join(tied)} within {TIE_MARGIN:.0%} of it: a tie at the "
+                          "verdict's resolution (docs/running.md, Ties)" if tied else "")
                        + f", peak input torque {w.metrics.get('peak_input_torque_N_m', math.nan):.3g} N m"
                        + (f". Not ranked: {not_ranked}." if not_ranked else "."))
     return best, verdict

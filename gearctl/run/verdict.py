@@ -38,7 +38,13 @@ from typing import TYPE_CHECKING, Any
 
 from gearctl.errors import GearctlError, ModelNotApplicable
 from gearctl.registry import STIFFNESS_MODELS
-from gearctl.run.results import GeometryResult, StiffnessResult, VerdictCell, VerdictMatrixResult
+from gearctl.run.results import (
+    TIE_MARGIN,
+    GeometryResult,
+    StiffnessResult,
+    VerdictCell,
+    VerdictMatrixResult,
+)
 from gearctl.run.simulation import SimTask, replace_integrator
 from gearctl.run.stages import (
     RK4_STEP_FACTOR,  # noqa: F401 (the cell step's factor, in the docs above)
@@ -313,14 +319,6 @@ def _values(xs: Any) -> str:
     return ", ".join(f"{x:g}" for x in xs)
 
 
-#: Relative gap in gear-speed ripple (p2p) below which the two smoothest laws that track *tie*
-#: [-]: no winner is declared for that condition. Why 2 %: it is what the integrator can decide.
-#: Against a DOPRI5 reference at rtol 1e-10, RK4 at the thesis' 1 us is off by up to 1.1 % in
-#: the ripple p2p (docs/simulation.md, the integrator study), and a verdict cell runs RK4 at its
-#: own stable step (up to MAX_DT); one condition of the default run (FE plant, zeta 0.12, scale
-#: 0.9) ranked baseline 1.0 % ahead of the gear law with RK4 and the gear law 0.44 % ahead with
-#: the adaptive integrator. A ranking inside such a gap is the integrator's, not the plant's.
-TIE_MARGIN = 0.02
 
 
 def ties(result: VerdictMatrixResult,
