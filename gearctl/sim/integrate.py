@@ -798,6 +798,15 @@ def time_breaks(loop: ClosedLoop) -> tuple[tuple[float, ...], tuple[float, float
     return tuple(listed), series
 
 
+def held_load_jumps(loop: ClosedLoop) -> bool:
+    """Whether the right-hand side jumps at :func:`time_breaks` often enough to integrate each
+    side separately: a held (zero-order-hold) load compiled into the loop. A table's knots and
+    the default reference's breakpoints are kinks (the right-hand side is continuous there; the
+    gear law's jerk feed-forward jumps at the reference's three breakpoints, once each per run)."""
+    runtime_load = loop.runtime is not None and bool(getattr(loop.runtime, "load_mean", None))
+    return (not runtime_load) and loop.load.kind == "held" and len(loop.load.values) > 1
+
+
 def next_time_break(loop: ClosedLoop, t: Any) -> Any:
     """The first of :func:`time_breaks` later than ``t`` by more than a relative 1e-12 (symbolic,
     CasADi), or a time beyond any horizon when none is left; None when the loop has none."""
@@ -857,23 +866,26 @@ def _dopri_attempts_function(loop: ClosedLoop, n_attempts: int) -> Any:
     h = ca.fmin(h, ca.fmax(t_end - t, 0.0))
     h = stiffness_event_cap(loop.plant, z, h)
     t_next = next_time_break(loop, t)
+    sides = t_next is not None and held_load_jumps(loop)
     if t_next is not None:
-        # land just past the next jump in time (a held load's step, a reference breakpoint):
-        # stages 2-6 see its left side, the FSAL stage its right side (dopri_attempt's F_last)
+        # land just past the next break in time (a held load's step, a reference breakpoint, a
+        # table's knot); where the right-hand side jumps there (a held load), stages 2-6 see the
+        # left side and the FSAL stage the right side (dopri_attempt's F_last). Only there: the
+        # clamped time costs a second evaluation of the reference at c = 1 (the FSAL stage's time
+        # differs from stage 6's), ~15 % of an attempt, measured on case 1 (pinion, energy plant)
         eps = 1e-12 * ca.fmax(1.0, ca.fabs(t_next))
         h = ca.fmin(h, t_next + eps - t)
         t_left = t_next - eps
 
     def F(tt: Any, zz: Any) -> tuple[Any, Any]:
-        xa_dot, ye, yi = stat(tt if t_next is None else ca.fmin(tt, t_left), zz[:na])
+        xa_dot, ye, yi = stat(ca.fmin(tt, t_left) if sides else tt, zz[:na])
         return ca.vertcat(xa_dot, yi), ye
 
     def F_last(tt: Any, zz: Any) -> tuple[Any, Any]:
         xa_dot, ye, yi = stat(tt, zz[:na])
         return ca.vertcat(xa_dot, yi), ye
 
-    ks, ye_end, z5, err_vec = dopri_attempt(F, t, z, f0, h, na,
-                                            None if t_next is None else F_last)
+    ks, ye_end, z5, err_vec = dopri_attempt(F, t, z, f0, h, na, F_last if sides else None)
     tol = rtol * scale
     err = ca.sqrt(ca.sumsqr(err_vec / tol) / na)
     ok = err <= 1.0
@@ -1000,7 +1012,7 @@ class _AutoBinner:
 
 def _integrate_auto(loop: ClosedLoop, t_end: float, rtol: float, output_rate: float,
                     max_te: float, max_speed: float, desc: str, max_samples: int,
-                    store_factor: int = 1, n_attempts: int = 8000,
+                    store_factor: int = 1, n_attempts: int = 2000,
                     h_max: float = 1e-4) -> IntegrationOutput:
     key = ("dopri_stats", n_attempts)
     t0c = _time.perf_counter()

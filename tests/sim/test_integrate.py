@@ -126,11 +126,11 @@ def test_ctrl_c_raises_interrupted_with_the_partial_output(hand_loop, monkeypatc
     monkeypatch.setattr(integ, "progress", interrupted_progress)
     for method in ("rk4", "auto"):
         with pytest.raises(Interrupted) as info:
-            integrate(hand_loop, t_end=0.05 if method == "rk4" else 5.0, method=method, dt=1e-6,
+            integrate(hand_loop, t_end=0.05 if method == "rk4" else 2.0, method=method, dt=1e-6,
                       output_rate=1e4, chunk_steps=5000)
         part = info.value.partial
         assert isinstance(info.value, KeyboardInterrupt)
-        assert 0 < part.t[-1] < (0.05 if method == "rk4" else 5.0)
+        assert 0 < part.t[-1] < (0.05 if method == "rk4" else 2.0)
         assert part.extremes.shape[1] == part.integrals.shape[1] == part.t.size - 1
         if method == "rk4":
             assert part.t[-1] == pytest.approx(0.01)
