@@ -34,12 +34,30 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = [
-    "ROW_STATUSES", "STAGE_STATUSES", "TIE_MARGIN", "TRACK_POSITION_TOL_RAD", "TRACK_SPEED_TOL_RAD_PER_S",
-    "DesignEntry", "DesignResult", "DriveRow", "DriveStageResult", "GeometryResult",
-    "HarmonicsResult", "HarmonicsRow",
-    "NormalFormOutput", "NormalFormResult", "RunResults", "SimulationRow", "SimulationStageResult",
-    "StabilityStageResult", "StageRecord", "StiffnessResult", "VerdictCell", "VerdictMatrixResult",
+    "ROW_STATUSES",
+    "STAGE_STATUSES",
+    "TIE_MARGIN",
+    "TRACK_POSITION_TOL_RAD",
+    "TRACK_SPEED_TOL_RAD_PER_S",
+    "DesignEntry",
+    "DesignResult",
+    "DriveRow",
+    "DriveStageResult",
+    "GeometryResult",
+    "HarmonicsResult",
+    "HarmonicsRow",
+    "NormalFormOutput",
+    "NormalFormResult",
+    "RunResults",
+    "SimulationRow",
+    "SimulationStageResult",
+    "StabilityStageResult",
+    "StageRecord",
+    "StiffnessResult",
+    "VerdictCell",
+    "VerdictMatrixResult",
     "tracks",
+    "within_tie",
 ]
 
 #: Statuses of one simulation row or verdict-matrix cell.
@@ -171,6 +189,12 @@ class GeometryResult:
 #: ripple over the 81 verdict cells: together under 2 %, so no law wins under one integrator and
 #: loses under the other (docs/running.md, Ties).
 TIE_MARGIN = 0.02
+
+
+def within_tie(value: float, best: float, margin: float = TIE_MARGIN) -> bool:
+    """Whether a ripple ``value`` is within ``margin`` (relative) of the smallest, ``best``: the
+    one tie test of the verdict matrix and the per-case sentences."""
+    return value - best <= margin * abs(best)
 
 
 @dataclass

@@ -31,6 +31,7 @@ from gearctl.run.results import (
     SimulationStageResult,
     StabilityStageResult,
     StiffnessResult,
+    within_tie,
 )
 from gearctl.run.simulation import SimTask, TaskOutcome, replace_integrator, run_task, stiffness_spec
 
@@ -502,9 +503,8 @@ def headline(rows: list[SimulationRow], cases: Any) -> tuple[dict[int, str], lis
         best[case] = w.label
         ratio = ", ".join(f"{o.label} {o.metrics[HEADLINE_KEY] / w.metrics[HEADLINE_KEY]:.3g}x"
                           for o in ranked[1:] if w.metrics[HEADLINE_KEY] > 0)
-        best_ripple = w.metrics[HEADLINE_KEY]
         tied = [f"'{o.label}'" for o in ranked[1:]
-                if o.metrics[HEADLINE_KEY] - best_ripple <= TIE_MARGIN * abs(best_ripple)]
+                if within_tie(o.metrics[HEADLINE_KEY], w.metrics[HEADLINE_KEY])]
         verdict.append(f"Case {case}: among the laws that track, the smoothest output shaft comes from "
                        f"'{w.label}': gear-speed ripple {w.metrics[HEADLINE_KEY]:.3g} rad/s peak-to-peak"
                        + (f" (others: {ratio} of it)" if ratio else "")

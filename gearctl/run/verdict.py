@@ -44,6 +44,7 @@ from gearctl.run.results import (
     StiffnessResult,
     VerdictCell,
     VerdictMatrixResult,
+    within_tie,
 )
 from gearctl.run.simulation import SimTask, replace_integrator
 from gearctl.run.stages import (
@@ -234,12 +235,11 @@ def stage_verdict(run: Run, geometry: GeometryResult, stiffness: StiffnessResult
         result.notes.append(f"Every cell by the adaptive Dormand-Prince 5(4) at rtol "
                             f"{cfg.integrator.rtol:g} (a diverged cell is run again at a tenth of it "
                             "to tell a physical divergence from a numerical one)")
-    elif dts:
+    elif dts:  # RK4 (the only other method)
         result.notes.append(f"RK4 step per cell from its fastest mode: {dts[0]:g} s to {dts[-1]:g} s")
-        if cfg.integrator.method == "rk4":
-            result.notes.append(f"{fold} RK4 steps per stored sample in every cell (one compiled loop "
-                                f"per law and plant model): storage {1 / (fold * dts[-1]):.4g} Hz to "
-                                f"{1 / (fold * dts[0]):.4g} Hz; the metrics are full-rate")
+        result.notes.append(f"{fold} RK4 steps per stored sample in every cell (one compiled loop "
+                            f"per law and plant model): storage {1 / (fold * dts[-1]):.4g} Hz to "
+                            f"{1 / (fold * dts[0]):.4g} Hz; the metrics are full-rate")
     limit = torque_limit(cfg)
     flagged = sum(c.exceeds_torque_limit for c in cells)
     if limit is not None:
@@ -291,20 +291,24 @@ def structures_first(tasks: list[SimTask]) -> list[SimTask]:
     return first + rest
 
 
-def winners(result: VerdictMatrixResult) -> dict[tuple[str, float, float], str | None]:
-    """Condition -> the smoothest law among those that track (None: none tracks). Conditions
-    where every cell is not applicable, or none finished, are left out."""
-    out: dict[tuple[str, float, float], str | None] = {}
+def _ranked(result: VerdictMatrixResult) -> dict[tuple[str, float, float], list[VerdictCell]]:
+    """Condition -> its rankable cells, smoothest first: tracking, a finite ripple, within the
+    torque limit. Conditions where every cell is not applicable, or none finished, are left out.
+    The one ranking :func:`winners` and :func:`ties` read."""
     groups: dict[tuple[str, float, float], list[VerdictCell]] = {}
     for c in result.cells:
         groups.setdefault(c.conditions, []).append(c)
-    for cond, cells in groups.items():
-        if all(c.status == "not applicable" for c in cells):
-            continue
-        ranked = sorted((c for c in cells if c.tracks and math.isfinite(c.ripple)
-                         and not c.exceeds_torque_limit), key=lambda c: c.ripple)
-        out[cond] = ranked[0].controller if ranked else None
-    return out
+    return {cond: sorted((c for c in cells if c.tracks and math.isfinite(c.ripple)
+                          and not c.exceeds_torque_limit), key=lambda c: c.ripple)
+            for cond, cells in groups.items()
+            if not all(c.status == "not applicable" for c in cells)}
+
+
+def winners(result: VerdictMatrixResult) -> dict[tuple[str, float, float], str | None]:
+    """Condition -> the smoothest law among those that track (None: none tracks). Conditions
+    where every cell is not applicable, or none finished, are left out."""
+    return {cond: ranked[0].controller if ranked else None
+            for cond, ranked in _ranked(result).items()}
 
 
 def _reason(model: str, message: str) -> str:
@@ -319,24 +323,13 @@ def _values(xs: Any) -> str:
     return ", ".join(f"{x:g}" for x in xs)
 
 
-
-
 def ties(result: VerdictMatrixResult,
          margin: float = TIE_MARGIN) -> dict[tuple[str, float, float], list[str]]:
     """Conditions in which the smoothest law that tracks is within ``margin`` (relative, of its
-    ripple) of the next -> the laws within it, smoothest first (the same ranking as
-    :func:`winners`: tracking, finite ripple, within the torque limit)."""
-    groups: dict[tuple[str, float, float], list[VerdictCell]] = {}
-    for c in result.cells:
-        groups.setdefault(c.conditions, []).append(c)
+    ripple) of the next -> the laws within it, smoothest first (the ranking of :func:`winners`)."""
     out: dict[tuple[str, float, float], list[str]] = {}
-    for cond, cells in groups.items():
-        ranked = sorted((c for c in cells if c.tracks and math.isfinite(c.ripple)
-                         and not c.exceeds_torque_limit), key=lambda c: c.ripple)
-        if len(ranked) < 2:
-            continue
-        best = ranked[0].ripple
-        near = [c.controller for c in ranked if c.ripple - best <= margin * abs(best)]
+    for cond, ranked in _ranked(result).items():
+        near = [c.controller for c in ranked if within_tie(c.ripple, ranked[0].ripple, margin)]
         if len(near) > 1:
             out[cond] = near
     return out

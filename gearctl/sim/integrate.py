@@ -777,9 +777,8 @@ def time_breaks(loop: ClosedLoop) -> tuple[tuple[float, ...], tuple[float, float
     ``k = 1 .. n - 1`` (a held load's value changes, a uniform table's knots) or None."""
     listed: list[float] = []
     series = None
-    load = loop.load
-    runtime_load = loop.runtime is not None and bool(getattr(loop.runtime, "load_mean", None))
-    if not runtime_load and load.kind in ("held", "table") and len(load.values) > 1:
+    load = _compiled_table_load(loop)
+    if load is not None:
         tt = np.asarray(load.times, dtype=float)
         if load.kind == "held":
             series = (float(tt[0]), float(load.hold), int(tt.size))
@@ -798,13 +797,22 @@ def time_breaks(loop: ClosedLoop) -> tuple[tuple[float, ...], tuple[float, float
     return tuple(listed), series
 
 
+def _compiled_table_load(loop: ClosedLoop) -> Any:
+    """The loop's load when it is a held or tabulated load of two or more samples compiled into
+    the graph (a runtime load mean is a constant or a sinusoid, no table), else None."""
+    if loop.runtime is not None and getattr(loop.runtime, "load_mean", None):
+        return None
+    load = loop.load
+    return load if load.kind in ("held", "table") and len(load.values) > 1 else None
+
+
 def held_load_jumps(loop: ClosedLoop) -> bool:
     """Whether the right-hand side jumps at :func:`time_breaks` often enough to integrate each
     side separately: a held (zero-order-hold) load compiled into the loop. A table's knots and
     the default reference's breakpoints are kinks (the right-hand side is continuous there; the
     gear law's jerk feed-forward jumps at the reference's three breakpoints, once each per run)."""
-    runtime_load = loop.runtime is not None and bool(getattr(loop.runtime, "load_mean", None))
-    return (not runtime_load) and loop.load.kind == "held" and len(loop.load.values) > 1
+    load = _compiled_table_load(loop)
+    return load is not None and load.kind == "held"
 
 
 def next_time_break(loop: ClosedLoop, t: Any) -> Any:
@@ -872,7 +880,8 @@ def _dopri_attempts_function(loop: ClosedLoop, n_attempts: int) -> Any:
         # table's knot); where the right-hand side jumps there (a held load), stages 2-6 see the
         # left side and the FSAL stage the right side (dopri_attempt's F_last). Only there: the
         # clamped time costs a second evaluation of the reference at c = 1 (the FSAL stage's time
-        # differs from stage 6's), ~15 % of an attempt, measured on case 1 (pinion, energy plant)
+        # differs from stage 6's), 4-5 % of the integration (20 s, case 1, best of three:
+        # pinion law, energy plant 2.32 vs 2.42 s CPU; gear law, FE plant 2.97 vs 3.09 s)
         eps = 1e-12 * ca.fmax(1.0, ca.fabs(t_next))
         h = ca.fmin(h, t_next + eps - t)
         t_left = t_next - eps

@@ -28,7 +28,6 @@ Conventions
 
 from __future__ import annotations
 
-import io
 import json
 import math
 from dataclasses import InitVar, dataclass, field
@@ -645,10 +644,8 @@ class SimulationResult:
         for k, v in self.integrals.items():
             arrays[f"{k}_integral"] = v
         arrays["summary_json"] = np.array(json.dumps(to_jsonable(self.summary())))
-        buf = io.BytesIO()
-        _write_npz(buf, arrays)
-        with atomic_open(path, "wb") as fh:
-            fh.write(buf.getvalue())
+        with atomic_open(path, "wb") as fh:  # straight into the temporary file: no in-memory copy
+            _write_npz(fh, arrays)
         return Path(path)
 
     def to_csv(self, path: str | Path) -> Path:
